@@ -1,0 +1,58 @@
+# Two commands: `make demo` runs the project's main job, `make test` the whole
+# suite. Both set up what they need (.venv with python3.11, the pinned
+# requirements, the three packages in editable mode, ros2_ws built by colcon)
+# and skip what is already done.
+
+PYTHON ?= python3.11
+VENV   := .venv
+BIN    := $(abspath $(VENV))/bin
+STAMPS := .stamps
+PKGS   := oal_gait oal_driver oal_tracking
+PKG_SRC := $(shell find $(PKGS) config -type f \( -name '*.py' -o -name '*.xml' -o -name '*.cfg' -o -name '*.yaml' \) -not -path '*/__pycache__/*' 2>/dev/null)
+export PATH := $(BIN):$(PATH)
+PYTEST_ARGS ?=
+
+.PHONY: all setup ws test demo lint typecheck bench clean
+
+all: test
+
+setup: $(STAMPS)/venv
+
+$(STAMPS)/venv: requirements.txt $(foreach p,$(PKGS),$(p)/setup.py $(p)/setup.cfg)
+	@mkdir -p $(STAMPS)
+	@test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
+	$(VENV)/bin/python -m pip install -q -r requirements.txt
+	$(VENV)/bin/python -m pip install -q --no-deps $(foreach p,$(PKGS),-e ./$(p))
+	@$(VENV)/bin/python -c "import rclpy, dynamixel_sdk, rosbags" && test -x $(VENV)/bin/oal
+	@touch $@
+
+ws: $(STAMPS)/ws
+
+# colcon builds the ament_python packages into ros2_ws/install; their console
+# scripts land in install/<pkg>/lib/<pkg>/, which is what `ros2 run` executes.
+$(STAMPS)/ws: $(STAMPS)/venv $(PKG_SRC)
+	@mkdir -p ros2_ws/log
+	cd ros2_ws && $(BIN)/colcon --log-base log build --base-paths src > log/colcon-build.txt 2>&1 \
+	  || { tail -n 40 log/colcon-build.txt; exit 1; }
+	@tail -n 1 ros2_ws/log/colcon-build.txt
+	@test -x ros2_ws/install/oal_gait/lib/oal_gait/oal
+	@touch $@
+
+test: $(STAMPS)/ws
+	$(BIN)/ruff check .
+	$(BIN)/python -m pytest tests $(PYTEST_ARGS)
+
+demo: $(STAMPS)/ws
+	$(BIN)/oal robot
+
+lint: $(STAMPS)/venv
+	$(BIN)/ruff check .
+
+typecheck: $(STAMPS)/venv
+	$(BIN)/mypy
+
+bench: $(STAMPS)/ws
+	$(BIN)/python benchmarks/run_all.py
+
+clean:
+	rm -rf $(STAMPS) ros2_ws/build ros2_ws/install ros2_ws/log

@@ -1,0 +1,1 @@
+"""Test helpers shared across the suite (not a test module)."""

@@ -1,0 +1,78 @@
+"""Helpers for tests that start rclpy nodes or the workspace's installed executables."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from functools import lru_cache
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+INSTALL = ROOT / "ros2_ws" / "install"
+
+
+@lru_cache(maxsize=1)
+def workspace_env() -> dict[str, str]:
+    """The environment `source ros2_ws/install/setup.bash` gives, on top of ours."""
+    setup = INSTALL / "setup.bash"
+    if not setup.is_file():
+        raise RuntimeError(f"{setup} missing: build the workspace first (make ws)")
+    out = subprocess.run(
+        ["bash", "-c", f". {setup} >/dev/null && env -0"],
+        check=True, capture_output=True, env=dict(os.environ),
+    ).stdout
+    env = dict(item.split("=", 1) for item in out.decode().split("\0") if "=" in item)
+    return env
+
+
+def installed_executable(pkg: str, exe: str) -> Path:
+    path = INSTALL / pkg / "lib" / pkg / exe
+    if not path.is_file():
+        raise RuntimeError(f"{path} missing: build the workspace first (make ws)")
+    return path
+
+
+@contextmanager
+def running(cmd: list[str], env: dict[str, str] | None = None, cwd: str | Path | None = None,
+            stop_signal: int = signal.SIGINT, timeout: float = 10.0) -> Iterator[subprocess.Popen]:
+    """Run a process for the duration of the block; stop it with SIGINT, then kill."""
+    proc = subprocess.Popen(cmd, env=env, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, start_new_session=True)
+    try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(stop_signal)
+            try:
+                proc.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+
+
+def spin_until(executor, predicate: Callable[[], bool], timeout: float) -> bool:
+    """Spin an rclpy executor until predicate() holds or the timeout passes."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        executor.spin_once(timeout_sec=0.05)
+    return predicate()
+
+
+def get_remote_parameters(node, target_node: str, names: list[str], executor, timeout: float = 10.0):
+    """Read parameters of another (running) node through its get_parameters service."""
+    from rcl_interfaces.srv import GetParameters
+    from rclpy.parameter import parameter_value_to_python
+
+    client = node.create_client(GetParameters, f"{target_node}/get_parameters")
+    if not spin_until(executor, client.service_is_ready, timeout):
+        raise TimeoutError(f"{target_node}/get_parameters not available within {timeout}s")
+    future = client.call_async(GetParameters.Request(names=names))
+    if not spin_until(executor, future.done, timeout):
+        raise TimeoutError(f"{target_node}/get_parameters did not answer within {timeout}s")
+    return {n: parameter_value_to_python(v) for n, v in zip(names, future.result().values, strict=True)}
