@@ -8,7 +8,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from oal_gait.cli import build_parser
 
 OAL = Path(sys.executable).with_name("oal")

@@ -8,7 +8,6 @@ import sys
 import textwrap
 
 import pytest
-
 from support.ros import INSTALL, installed_executable, running, spin_until, workspace_env
 
 pytestmark = pytest.mark.ros
