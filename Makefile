@@ -22,7 +22,7 @@ $(STAMPS)/venv: requirements.txt $(foreach p,$(PKGS),$(p)/setup.py $(p)/setup.cf
 	@mkdir -p $(STAMPS)
 	@test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/python -m pip install -q -r requirements.txt
-	$(VENV)/bin/python -m pip install -q --no-deps $(foreach p,$(PKGS),-e ./$(p))
+	flock $(STAMPS)/venv.lock $(VENV)/bin/python -m pip install -q --no-deps $(foreach p,$(PKGS),-e ./$(p))
 	@$(VENV)/bin/python -c "import rclpy, dynamixel_sdk, rosbags" && test -x $(VENV)/bin/oal
 	@touch $@
 
@@ -32,7 +32,7 @@ ws: $(STAMPS)/ws
 # scripts land in install/<pkg>/lib/<pkg>/, which is what `ros2 run` executes.
 $(STAMPS)/ws: $(STAMPS)/venv $(PKG_SRC)
 	@mkdir -p ros2_ws/log
-	cd ros2_ws && $(BIN)/colcon --log-base log build --base-paths src > log/colcon-build.txt 2>&1 \
+	cd ros2_ws && flock ../$(STAMPS)/ws.lock $(BIN)/colcon --log-base log build --base-paths src > log/colcon-build.txt 2>&1 \
 	  || { tail -n 40 log/colcon-build.txt; exit 1; }
 	@tail -n 1 ros2_ws/log/colcon-build.txt
 	@test -x ros2_ws/install/oal_gait/lib/oal_gait/oal
