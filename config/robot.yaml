@@ -19,6 +19,7 @@ geometry:
   module_length_m: 0.06     # joint-to-joint spacing along the midline
   head_length_m: 0.06       # head tip to joint 1
   tail_length_m: 0.06       # joint 11 to tail tip
+  width_m: 0.05             # body width (AX-12A module with bracket), for contact geometry
 
 # The serial bus all servos share.
 bus:

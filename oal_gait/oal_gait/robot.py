@@ -48,6 +48,7 @@ class Robot:
     head_length_m: float
     tail_length_m: float
     module_length_m: float
+    width_m: float
     marker_s_m: tuple[float, ...]
     marker_set: str
     port: str
@@ -141,6 +142,7 @@ def parse_robot(data: Any, source: Path | None = None) -> Robot:
     module = _positive(_require(geo, "module_length_m", "geometry"), "geometry.module_length_m")
     head = _positive(_require(geo, "head_length_m", "geometry"), "geometry.head_length_m")
     tail = _positive(_require(geo, "tail_length_m", "geometry"), "geometry.tail_length_m")
+    width = _positive(_require(geo, "width_m", "geometry"), "geometry.width_m")
     raw_joints = _require(data, "joints", "robot")
     if not isinstance(raw_joints, list) or len(raw_joints) < 2:
         raise RobotConfigError("joints: need a list of at least 2 joints")
@@ -167,6 +169,7 @@ def parse_robot(data: Any, source: Path | None = None) -> Robot:
         head_length_m=head,
         tail_length_m=tail,
         module_length_m=module,
+        width_m=width,
         marker_s_m=s_m,
         marker_set=str(markers.get("marker_set", "snake")),
         port=str(bus.get("port", "/dev/ttyUSB0")),
