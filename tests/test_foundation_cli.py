@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+
 from oal_gait.cli import build_parser
 
 OAL = Path(sys.executable).with_name("oal")

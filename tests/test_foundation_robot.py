@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 import yaml
+
 from oal_gait.configdir import config_dir
 from oal_gait.robot import RobotConfigError, load_robot, parse_robot
 

@@ -8,6 +8,7 @@ import sys
 import textwrap
 
 import pytest
+
 from support.ros import INSTALL, installed_executable, running, spin_until, workspace_env
 
 pytestmark = pytest.mark.ros
