@@ -1,0 +1,410 @@
+"""rosbag2 (MCAP) bags written and read with the `rosbags` library, killed-recorder safe.
+
+A Jazzy rosbag2 bag is a directory holding ``metadata.yaml`` (version 9) and one
+or more ``.mcap`` storage files (a *split* bag when there are several). The
+`rosbags` MCAP writer keeps the current chunk in memory until it reaches 1 MiB
+and writes the summary and footer only on ``close()``; the `rosbags` reader (and
+`ros2 bag`) refuse an MCAP file without its footer, and without
+``metadata.yaml`` the directory is not a bag at all. So a recorder killed with
+SIGKILL while one file is open would leave nothing readable.
+
+:class:`BagWriter` therefore writes the bag as a split bag of short segments:
+every ``flush_period_s`` it closes the segment being written (a complete MCAP
+file, written by ``rosbags.rosbag2.Writer``), moves it into the bag directory
+as ``<bag>_<k>.mcap`` and atomically rewrites ``metadata.yaml`` so that it lists
+every closed segment. The segment being written lives under ``<bag>/.partial/``,
+which no reader looks at. A SIGKILL loses only the messages received since the
+last flush; the bag opens with `rosbags`, `mcap` and `ros2 bag` as it is.
+
+Reading (:func:`read_bag`) goes through ``rosbags.rosbag2.Reader`` and the
+Jazzy typestore and turns every failure into a :class:`BagError` that says what
+is wrong with which path.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import time
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+#: The project's topics (COMMON.md interface contract) and their message types.
+KNOWN_TOPICS: dict[str, str] = {
+    "/joint_commands": "sensor_msgs/msg/JointState",
+    "/joint_states": "sensor_msgs/msg/JointState",
+    "/mocap/midline": "sensor_msgs/msg/PointCloud2",
+    "/mocap/body_pose": "geometry_msgs/msg/PoseStamped",
+    "/gait_state": "diagnostic_msgs/msg/DiagnosticArray",
+    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+}
+
+PARTIAL_DIR = ".partial"
+METADATA = "metadata.yaml"
+DEFAULT_FLUSH_PERIOD_S = 1.0
+DEFAULT_MIN_FREE_BYTES = 64 * 1024 * 1024
+
+
+class BagError(RuntimeError):
+    """A bag cannot be written or read; the message names the path and the reason."""
+
+
+@lru_cache(maxsize=1)
+def typestore() -> Any:
+    """The ROS 2 Jazzy message typestore of `rosbags` (definitions and type hashes)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+def topic_key(name: str) -> str:
+    """Fully qualified topic name: ``joint_states`` -> ``/joint_states``."""
+    name = name.strip()
+    if not name:
+        raise ValueError("empty topic name")
+    return name if name.startswith("/") else "/" + name
+
+
+def resolve_topics(names: Iterable[str], types: Mapping[str, str] | None = None) -> dict[str, str]:
+    """Map topic names to message types: the known topics, plus explicit types.
+
+    A name may carry its type as ``topic:pkg/msg/Type``; ``types`` maps more.
+    Raises ValueError naming a topic whose type is unknown or a type the Jazzy
+    typestore does not have.
+    """
+    extra = {topic_key(k): v for k, v in (types or {}).items()}
+    store = typestore()
+    out: dict[str, str] = {}
+    for raw in names:
+        raw, _, given = raw.partition(":")
+        key = topic_key(raw)
+        msgtype = given.strip() or extra.get(key) or KNOWN_TOPICS.get(key)
+        if msgtype is None:
+            known = ", ".join(sorted(KNOWN_TOPICS))
+            raise ValueError(f"topic {raw!r}: type unknown (known topics: {known}); give its type explicitly")
+        if msgtype not in store.fielddefs:
+            raise ValueError(f"topic {raw!r}: message type {msgtype!r} is not a ROS 2 Jazzy type")
+        out[key] = msgtype
+    if not out:
+        raise ValueError("no topics to record")
+    return out
+
+
+def check_writable(output_dir: Path, bag_name: str, min_free_bytes: int = DEFAULT_MIN_FREE_BYTES) -> Path:
+    """Check before a trial that ``output_dir/bag_name`` can be created and written.
+
+    Refuses (BagError) when the bag directory exists already (a bag is never
+    overwritten), the output directory cannot be created or written, or the disk
+    holding it has less than ``min_free_bytes`` free. Returns the bag path.
+    """
+    if not bag_name or "/" in bag_name or bag_name in (".", ".."):
+        raise BagError(f"bag name {bag_name!r}: must be a plain directory name (no '/')")
+    output_dir = Path(output_dir).expanduser()
+    bag = output_dir / bag_name
+    if bag.exists() or bag.is_symlink():
+        raise BagError(f"{bag} exists already; refusing to overwrite it (choose another trial name)")
+    try:
+        output_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise BagError(f"output directory {output_dir} cannot be created: {exc.strerror or exc}") from None
+    if not output_dir.is_dir():
+        raise BagError(f"output directory {output_dir} is not a directory")
+    probe = output_dir / f".oal-write-test-{os.getpid()}"
+    try:
+        probe.write_bytes(b"x")
+        probe.unlink()
+    except OSError as exc:
+        raise BagError(f"output directory {output_dir} is not writable: {exc.strerror or exc}") from None
+    free = shutil.disk_usage(output_dir).free
+    if free < min_free_bytes:
+        raise BagError(
+            f"disk holding {output_dir} has {free / 1e6:.1f} MB free, "
+            f"less than the {min_free_bytes / 1e6:.1f} MB a trial needs"
+        )
+    return bag
+
+
+def _fsync(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with tmp.open("w", encoding="utf8") as fh:
+        fh.write(text)
+        fh.flush()
+        os.fsync(fh.fileno())
+    tmp.replace(path)
+
+
+@dataclass
+class _Segment:
+    """One closed storage file of the split bag."""
+
+    name: str
+    start_ns: int
+    end_ns: int
+    counts: dict[str, int]
+
+    @property
+    def message_count(self) -> int:
+        return sum(self.counts.values())
+
+
+@dataclass
+class _OpenSegment:
+    name: str
+    writer: Any
+    connections: dict[str, Any]
+    counts: dict[str, int] = field(default_factory=dict)
+    start_ns: int = 2**63 - 1
+    end_ns: int = 0
+
+
+class BagWriter:
+    """Write a rosbag2 MCAP bag as short segments, so a killed writer leaves a readable bag.
+
+    ``write()`` takes CDR bytes (as a raw rclpy subscription delivers them or
+    ``typestore().serialize_cdr`` makes them). ``poll()`` flushes when the
+    flush period has passed; ``flush()`` forces it; ``close()`` flushes and
+    removes the staging directory. Not thread-safe: call from one thread.
+    """
+
+    def __init__(self, path: str | Path, topics: Mapping[str, str], *,
+                 flush_period_s: float = DEFAULT_FLUSH_PERIOD_S,
+                 min_free_bytes: int = DEFAULT_MIN_FREE_BYTES,
+                 custom_data: Mapping[str, str] | None = None,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        if not flush_period_s > 0:
+            raise ValueError(f"flush_period_s must be > 0, got {flush_period_s!r}")
+        self.path = Path(path)
+        self.name = self.path.name
+        self.topics = {topic_key(k): v for k, v in topics.items()}
+        self.flush_period_s = float(flush_period_s)
+        self.min_free_bytes = int(min_free_bytes)
+        self.custom_data = dict(custom_data or {})
+        self._clock = clock
+        self._segments: list[_Segment] = []
+        self._open: _OpenSegment | None = None
+        self._last_flush = clock()
+        self._closed = False
+        self._opened = False
+
+    # -- lifecycle -------------------------------------------------------
+    def open(self) -> BagWriter:
+        """Create the bag directory (never overwriting) and an initial metadata.yaml."""
+        check_writable(self.path.parent, self.name, self.min_free_bytes)
+        try:
+            self.path.mkdir(mode=0o755)
+        except FileExistsError:
+            raise BagError(f"{self.path} exists already; refusing to overwrite it") from None
+        (self.path / PARTIAL_DIR).mkdir()
+        self._opened = True
+        self._write_metadata()
+        self._last_flush = self._clock()
+        return self
+
+    def __enter__(self) -> BagWriter:
+        return self.open()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def message_count(self) -> int:
+        closed = sum(s.message_count for s in self._segments)
+        return closed + (sum(self._open.counts.values()) if self._open else 0)
+
+    def topic_counts(self) -> dict[str, int]:
+        """Messages per topic in the closed (saved) segments."""
+        return {t: sum(s.counts.get(t, 0) for s in self._segments) for t in self.topics}
+
+    @property
+    def segment_count(self) -> int:
+        return len(self._segments)
+
+    # -- writing ---------------------------------------------------------
+    def _new_segment(self) -> _OpenSegment:
+        from rosbags.rosbag2 import StoragePlugin, Writer
+
+        name = f"{self.name}_{len(self._segments)}"
+        writer = Writer(self.path / PARTIAL_DIR / name, version=9, storage_plugin=StoragePlugin.MCAP)
+        writer.open()
+        store = typestore()
+        conns = {t: writer.add_connection(t, mt, typestore=store) for t, mt in self.topics.items()}
+        return _OpenSegment(name=name, writer=writer, connections=conns,
+                            counts=dict.fromkeys(self.topics, 0))
+
+    def write(self, topic: str, timestamp_ns: int, data: bytes | memoryview) -> None:
+        """Append one CDR-serialized message received at ``timestamp_ns`` (ns since epoch)."""
+        if not self._opened or self._closed:
+            raise BagError(f"{self.path}: bag is not open for writing")
+        key = topic_key(topic)
+        if key not in self.topics:
+            raise BagError(f"{self.path}: topic {key!r} was not declared (declared: {sorted(self.topics)})")
+        seg = self._open
+        if seg is None:
+            seg = self._open = self._new_segment()
+        seg.writer.write(seg.connections[key], int(timestamp_ns), data)
+        seg.counts[key] += 1
+        seg.start_ns = min(seg.start_ns, int(timestamp_ns))
+        seg.end_ns = max(seg.end_ns, int(timestamp_ns))
+
+    def poll(self) -> bool:
+        """Flush if the flush period has passed; True when a segment was closed."""
+        if self._clock() - self._last_flush >= self.flush_period_s:
+            return self.flush()
+        return False
+
+    def flush(self) -> bool:
+        """Close the open segment into the bag and rewrite metadata.yaml.
+
+        Raises BagError when the disk has fallen below the free-space minimum
+        (after the segment is safely in the bag).
+        """
+        self._last_flush = self._clock()
+        seg, self._open = self._open, None
+        if seg is None:
+            return False
+        seg.writer.close()
+        staged_dir = self.path / PARTIAL_DIR / seg.name
+        final = self.path / f"{seg.name}.mcap"
+        staged = staged_dir / f"{seg.name}.mcap"
+        _fsync(staged)
+        staged.replace(final)
+        shutil.rmtree(staged_dir)
+        self._segments.append(_Segment(seg.name, seg.start_ns, seg.end_ns, dict(seg.counts)))
+        self._write_metadata()
+        free = shutil.disk_usage(self.path).free
+        if free < self.min_free_bytes:
+            raise BagError(f"disk holding {self.path} is nearly full ({free / 1e6:.1f} MB free); "
+                           "recording stopped, the bag holds everything up to now")
+        return True
+
+    def close(self) -> None:
+        """Flush the last segment and remove the staging directory."""
+        if self._closed or not self._opened:
+            self._closed = True
+            return
+        try:
+            self.flush()
+        finally:
+            self._closed = True
+            shutil.rmtree(self.path / PARTIAL_DIR, ignore_errors=True)
+
+    # -- metadata --------------------------------------------------------
+    def metadata(self) -> dict[str, Any]:
+        """The rosbag2 v9 ``metadata.yaml`` mapping for the closed segments."""
+        segs = self._segments
+        start = min((s.start_ns for s in segs), default=0)
+        end = max((s.end_ns for s in segs), default=0)
+        store = typestore()
+        return {
+            "rosbag2_bagfile_information": {
+                "version": 9,
+                "storage_identifier": "mcap",
+                "relative_file_paths": [f"{s.name}.mcap" for s in segs],
+                "duration": {"nanoseconds": max(0, end - start)},
+                "starting_time": {"nanoseconds_since_epoch": start},
+                "message_count": sum(s.message_count for s in segs),
+                "topics_with_message_count": [
+                    {
+                        "topic_metadata": {
+                            "name": topic,
+                            "type": msgtype,
+                            "serialization_format": "cdr",
+                            "offered_qos_profiles": [],
+                            "type_description_hash": store.hash_rihs01(msgtype),
+                        },
+                        "message_count": sum(s.counts.get(topic, 0) for s in segs),
+                    }
+                    for topic, msgtype in self.topics.items()
+                ],
+                "compression_format": "",
+                "compression_mode": "",
+                "files": [
+                    {
+                        "path": f"{s.name}.mcap",
+                        "starting_time": {"nanoseconds_since_epoch": s.start_ns},
+                        "duration": {"nanoseconds": max(0, s.end_ns - s.start_ns)},
+                        "message_count": s.message_count,
+                    }
+                    for s in segs
+                ],
+                "custom_data": self.custom_data or None,
+                "ros_distro": os.environ.get("ROS_DISTRO", "jazzy"),
+            }
+        }
+
+    def _write_metadata(self) -> None:
+        _write_atomic(self.path / METADATA, yaml.safe_dump(self.metadata(), sort_keys=False))
+
+
+# ---------------------------------------------------------------------------
+# Reading
+# ---------------------------------------------------------------------------
+@dataclass
+class BagContents:
+    """Messages of a bag, per topic, in receive-time order: (timestamp_ns, message)."""
+
+    path: Path
+    topics: dict[str, str]  # topic -> msgtype, every topic the bag declares
+    counts: dict[str, int]  # topic -> message count in metadata
+    messages: dict[str, list[tuple[int, Any]]]
+    unfinished_segment: bool = False  # the recorder stopped without closing (e.g. SIGKILL)
+
+    def require(self, *topics: str) -> None:
+        """Raise BagError naming every required topic that is absent or empty."""
+        missing = [t for t in map(topic_key, topics) if not self.messages.get(t)]
+        if missing:
+            have = ", ".join(f"{t} ({self.counts.get(t, 0)} msgs)" for t in sorted(self.topics)) or "none"
+            raise BagError(f"{self.path}: bag has no messages on {', '.join(missing)}; topics in the bag: {have}")
+
+
+def read_bag(path: str | Path, topics: Iterable[str] | None = None) -> BagContents:
+    """Read (and deserialize) the messages of a rosbag2 bag directory.
+
+    ``topics`` limits decoding to those topics (fully qualified or not). Raises
+    BagError with a specific message for a path that is not a bag.
+    """
+    from rosbags.rosbag2 import Reader
+    from rosbags.rosbag2.errors import ReaderError
+
+    p = Path(path)
+    if not p.exists():
+        raise BagError(f"{p}: no such bag")
+    if not p.is_dir():
+        raise BagError(f"{p}: not a rosbag2 bag (a bag is a directory with metadata.yaml and .mcap files)")
+    if not (p / METADATA).is_file():
+        hint = ""
+        if (p / PARTIAL_DIR).is_dir():
+            hint = " (the recorder was stopped before its first flush; nothing was saved)"
+        raise BagError(f"{p}: not a rosbag2 bag: {METADATA} missing{hint}")
+    wanted = None if topics is None else {topic_key(t) for t in topics}
+    store = typestore()
+    try:
+        with Reader(p) as reader:
+            declared = {c.topic: c.msgtype for c in reader.connections}
+            counts = {c.topic: c.msgcount for c in reader.connections}
+            conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
+            out: dict[str, list[tuple[int, Any]]] = {c.topic: [] for c in conns}
+            for conn, stamp, raw in reader.messages(connections=conns):
+                out[conn.topic].append((stamp, store.deserialize_cdr(raw, conn.msgtype)))
+    except ReaderError as exc:
+        raise BagError(f"{p}: not a readable rosbag2 bag: {exc}") from None
+    except (KeyError, ValueError, TypeError, AssertionError, IndexError) as exc:
+        raise BagError(f"{p}: corrupt bag contents: {exc!r}") from None
+    except OSError as exc:
+        raise BagError(f"{p}: cannot read bag: {exc}") from None
+    partial = p / PARTIAL_DIR
+    unfinished = partial.is_dir() and any(partial.iterdir())
+    return BagContents(path=p, topics=declared, counts=counts, messages=out, unfinished_segment=unfinished)
