@@ -1,0 +1,259 @@
+"""Quasi-static force balance of the chain on the ground (paper Eq. 4), in joint-angle space.
+
+At shape r and joint velocity rdot the body velocity xi = (v_x, v_y, omega) of a body frame
+is the one for which the total resistive ground wrench vanishes:
+
+    W(xi) = sum_e G_e^T f_e(G_e xi + h_e) = 0,
+
+where for element e (midpoint p, tangent t, normal n, all in the frame) the velocity in its
+own axes is u_e = G_e xi + h_e, G_e = [t^T; n^T] [I2, J p] (J = +90 deg rotation) and h_e
+is the element's velocity relative to the frame caused by rdot (see chain.py). The wrench
+is (F_x, F_y, torque about the frame origin), in the frame.
+
+Constraints (paper Eq. 7 and 9): components named in ``fixed`` (from "x", "y", "theta") are
+held at zero and their balance rows take an unknown external reaction R (force along that
+axis of the frame / torque about its origin), solved for: W + R = 0, so R = -W on those rows.
+Sign convention: R is the force (torque) the environment applies to the body.
+
+Viscous drag: W is affine in xi, one linear solve per point. Coulomb friction: batched Newton
+with the analytic Jacobian sum_e G_e^T (df/du)_e G_e, started from the viscous solution with
+the same anisotropy, globalised by a backtracking (Armijo) line search on |W|^2. Points that
+do not converge raise :class:`BalanceError` (or, with ``strict=False``, are flagged in
+``converged``); no silent NaN.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+
+from .chain import Chain, FrameSpec, check_joint_angles, element_shape_velocity
+from .rft import CoulombFriction, GroundModel, ViscousDrag
+
+AXES = ("x", "y", "theta")
+
+
+class BalanceError(RuntimeError):
+    """The force balance could not be solved (message says how many points and how badly)."""
+
+
+def check_fixed(fixed: Iterable[str] | str) -> tuple[str, ...]:
+    """Validate a tuple of fixed body-velocity components (subset of AXES, in any order)."""
+    items = (fixed,) if isinstance(fixed, str) else tuple(fixed)
+    for f in items:
+        if f not in AXES:
+            raise ValueError(f"fixed component {f!r} is not one of {AXES}")
+    if len(set(items)) != len(items):
+        raise ValueError(f"fixed components repeat: {items}")
+    return items
+
+
+@dataclass(frozen=True)
+class BalanceSolution:
+    """Body velocity and constraint reactions of the balance.
+
+    xi (..., 3): body velocity of the frame (fixed components are exactly 0).
+    reaction (..., k): reaction on each fixed component, in the order given in ``fixed``.
+    residual (...,): max normalised |W| over the free rows at the solution (forces divided
+    by sum(l) max(coefficient), torque additionally by the body length).
+    """
+
+    xi: np.ndarray
+    reaction: np.ndarray
+    fixed: tuple[str, ...] = ()
+    residual: np.ndarray | None = None
+    converged: np.ndarray | None = None
+    iterations: int = 0
+
+
+@dataclass(frozen=True)
+class _Terms:
+    """Per-element rows of G (tangent row gt, normal row gn) and shape-driven velocity h, flat batch."""
+
+    gt: np.ndarray  # (B, E, 3)
+    gn: np.ndarray  # (B, E, 3)
+    ht: np.ndarray  # (B, E)
+    hn: np.ndarray  # (B, E)
+    length: np.ndarray  # (E,)
+
+    def take(self, idx: np.ndarray) -> _Terms:
+        return _Terms(self.gt[idx], self.gn[idx], self.ht[idx], self.hn[idx], self.length)
+
+
+def _element_terms(chain: Chain, r: np.ndarray, rdot: np.ndarray, frame: str | FrameSpec
+                   ) -> tuple[_Terms, tuple[int, ...]]:
+    pts, v = element_shape_velocity(chain, r, rdot, frame)
+    batch = pts.x.shape[:-1]
+    n, e = int(np.prod(batch, dtype=int)), chain.n_elements
+    c, s = np.cos(pts.angle).reshape(n, e), np.sin(pts.angle).reshape(n, e)
+    px, py = pts.x.reshape(n, e), pts.y.reshape(n, e)
+    vx, vy = v[..., 0].reshape(n, e), v[..., 1].reshape(n, e)
+    gt = np.stack([c, s, s * px - c * py], axis=-1)
+    gn = np.stack([-s, c, c * px + s * py], axis=-1)
+    return _Terms(gt, gn, c * vx + s * vy, c * vy - s * vx, chain.element_lengths), batch
+
+
+def _wrench(ground: GroundModel, t: _Terms, xi: np.ndarray, jacobian: bool = True
+            ) -> tuple[np.ndarray, np.ndarray | None]:
+    """W (B, 3) and, with jacobian, dW/dxi (B, 3, 3) for xi (B, 3)."""
+    ut = np.matmul(t.gt, xi[:, :, None])[..., 0] + t.ht
+    un = np.matmul(t.gn, xi[:, :, None])[..., 0] + t.hn
+    comps = ground.force_components(ut, un, t.length, jacobian)
+    ft, fn = comps[0], comps[1]
+    gtt, gnt = np.swapaxes(t.gt, 1, 2), np.swapaxes(t.gn, 1, 2)
+    w = (np.matmul(gtt, ft[:, :, None]) + np.matmul(gnt, fn[:, :, None]))[..., 0]
+    if not jacobian:
+        return w, None
+    j00, j01, j10, j11 = (x[:, :, None] for x in comps[2:])
+    jgt = j00 * t.gt + j01 * t.gn
+    jgn = j10 * t.gt + j11 * t.gn
+    return w, np.matmul(gtt, jgt) + np.matmul(gnt, jgn)
+
+
+def ground_wrench(chain: Chain, ground: GroundModel, r: np.ndarray, rdot: np.ndarray, xi: np.ndarray,
+                  frame: str | FrameSpec = "com-mean") -> tuple[np.ndarray, np.ndarray]:
+    """Total ground wrench (..., 3) on the body and its Jacobian d wrench / d xi (..., 3, 3).
+
+    The wrench is (F_x, F_y, torque about the frame origin) in the frame, for body velocity
+    xi (..., 3) of that frame at shape r and joint velocity rdot (all broadcast together).
+    """
+    xi = np.asarray(xi, dtype=float)
+    if xi.ndim == 0 or xi.shape[-1] != 3:
+        raise ValueError(f"body velocity xi must be (..., 3) = (v_x, v_y, omega), got shape {xi.shape}")
+    if not np.all(np.isfinite(xi)):
+        raise ValueError("body velocity xi contains NaN or infinite values")
+    r = check_joint_angles(chain, r)
+    rdot = check_joint_angles(chain, rdot, "joint velocities")
+    batch = np.broadcast_shapes(r.shape[:-1], rdot.shape[:-1], xi.shape[:-1])
+    n = chain.n_joints
+    t, _ = _element_terms(chain, np.broadcast_to(r, batch + (n,)), np.broadcast_to(rdot, batch + (n,)), frame)
+    w, dw = _wrench(ground, t, np.broadcast_to(xi, batch + (3,)).reshape(-1, 3))
+    assert dw is not None
+    return w.reshape(batch + (3,)), dw.reshape(batch + (3, 3))
+
+
+def _scales(chain: Chain, ground: GroundModel) -> np.ndarray:
+    f0 = chain.body_length * float(np.max(ground.coefficients))
+    return np.array([f0, f0, f0 * chain.body_length])
+
+
+def _solve_small(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Batched solve a x = b with a (B, k, k), b (B, k); tiny Tikhonov shift if singular."""
+    try:
+        return np.linalg.solve(a, b[..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        tr = np.abs(np.trace(a, axis1=-2, axis2=-1))[:, None, None] / a.shape[-1]
+        shift = 1e-12 * (tr + 1e-300) * np.eye(a.shape[-1])
+        return np.linalg.solve(a - shift, b[..., None])[..., 0]
+
+
+def _linear_solve(t: _Terms, coef: np.ndarray, free: list[int]) -> np.ndarray:
+    """Exact xi (B, 3) of the linear (viscous) balance with coefficients coef = (c_t, c_n)."""
+    xi = np.zeros(t.ht.shape[:1] + (3,))
+    if not free:
+        return xi
+    lt = (coef[0] * t.length)[None, :, None] * t.gt
+    ln = (coef[1] * t.length)[None, :, None] * t.gn
+    gtt, gnt = np.swapaxes(t.gt, 1, 2), np.swapaxes(t.gn, 1, 2)
+    k = -(np.matmul(gtt, lt) + np.matmul(gnt, ln))  # dW/dxi
+    b = -(np.matmul(np.swapaxes(lt, 1, 2), t.ht[:, :, None]) + np.matmul(np.swapaxes(ln, 1, 2), t.hn[:, :, None]))
+    xi[:, free] = _solve_small(k[:, free][:, :, free], -b[:, free, 0])
+    return xi
+
+
+def _newton(ground: GroundModel, t: _Terms, xi: np.ndarray, free: list[int], scale: np.ndarray, tol: float,
+            max_iter: int) -> tuple[np.ndarray, np.ndarray, int]:
+    """Damped Newton on the free rows of W(xi) = 0, all points at once. Returns xi, residual, iterations."""
+    fs = scale[free]
+
+    def merit(tt: _Terms, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        w, dw = _wrench(ground, tt, x)
+        assert dw is not None
+        res = w[:, free] / fs
+        return np.max(np.abs(res), axis=-1), w, dw
+
+    res, w, dw = merit(t, xi)
+    res = np.where(np.isfinite(res), res, np.inf)
+    iters = 0
+    for iters in range(1, max_iter + 1):  # noqa: B007 - the count is returned
+        active = np.nonzero(res > tol)[0]
+        if active.size == 0:
+            iters -= 1
+            break
+        ta = t.take(active)
+        xa = xi[active]
+        wa, dwa = w[active], dw[active]
+        step = np.zeros_like(xa)
+        step[:, free] = _solve_small(dwa[:, free][:, :, free], -wa[:, free])
+        m0 = np.sum((wa[:, free] / fs) ** 2, axis=-1)
+        alpha = np.ones(active.size)
+        pending = np.arange(active.size)
+        new_x = xa.copy()
+        new_res = res[active].copy()
+        new_w, new_dw = wa.copy(), dwa.copy()
+        for _ in range(40):
+            xt = xa[pending] + alpha[pending, None] * step[pending]
+            rt, wt, dwt = merit(ta.take(pending), xt)
+            mt = np.sum((wt[:, free] / fs) ** 2, axis=-1)
+            ok = np.isfinite(mt) & (mt <= (1.0 - 1e-4 * alpha[pending]) * m0[pending])
+            acc = pending[ok]
+            new_x[acc], new_res[acc], new_w[acc], new_dw[acc] = xt[ok], rt[ok], wt[ok], dwt[ok]
+            pending = pending[~ok]
+            if pending.size == 0:
+                break
+            alpha[pending] *= 0.5
+        xi[active], res[active], w[active], dw[active] = new_x, new_res, new_w, new_dw
+        if pending.size and np.all(alpha[pending] < 1e-11):
+            # line search stalled for these points: keep them, they are reported unconverged
+            if pending.size == active.size:
+                break
+    return xi, res, iters
+
+
+def solve_body_velocity(chain: Chain, ground: GroundModel, r: np.ndarray, rdot: np.ndarray,
+                        frame: str | FrameSpec = "com-mean", fixed: Iterable[str] | str = (), *,
+                        tol: float = 1e-12, max_iter: int = 60, strict: bool = True) -> BalanceSolution:
+    """Body velocity xi (..., 3) of the frame, and reactions on the fixed components (..., k).
+
+    r, rdot (..., L-1) broadcast together. See the module doc for the equations and signs.
+    """
+    fixed_t = check_fixed(fixed)
+    if not isinstance(ground, ViscousDrag | CoulombFriction):
+        raise TypeError(f"ground must be ViscousDrag or CoulombFriction, got {type(ground).__name__}")
+    r = check_joint_angles(chain, r)
+    rdot = check_joint_angles(chain, rdot, "joint velocities")
+    t, batch = _element_terms(chain, r, rdot, frame)
+    n = int(np.prod(batch, dtype=int))
+    free = [i for i, a in enumerate(AXES) if a not in fixed_t]
+    fixed_idx = [AXES.index(a) for a in fixed_t]
+    scale = _scales(chain, ground)
+    xi = _linear_solve(t, ground.coefficients, free)
+    iters = 1
+    if ground.is_linear:
+        w, _ = _wrench(ground, t, xi, jacobian=False)
+        res = np.max(np.abs(w[:, free] / scale[free]), axis=-1) if free else np.zeros(n)
+    elif free:
+        xi, res, iters = _newton(ground, t, xi, free, scale, tol, max_iter)
+        w, _ = _wrench(ground, t, xi, jacobian=False)
+    else:
+        w, _ = _wrench(ground, t, xi, jacobian=False)
+        res = np.zeros(n)
+    limit = tol if not ground.is_linear else 1e-9
+    converged = np.isfinite(res) & (res <= limit) & np.all(np.isfinite(xi), axis=-1)
+    if strict and not np.all(converged):
+        bad = int(np.count_nonzero(~converged))
+        worst = float(np.nanmax(np.where(np.isfinite(res), res, np.inf)))
+        raise BalanceError(
+            f"force balance did not converge at {bad} of {n} points (worst normalised residual {worst:.3g}, "
+            f"tolerance {limit:g}, {iters} Newton iterations); try a larger friction regularisation eps")
+    reaction = -w[:, fixed_idx]
+    return BalanceSolution(
+        xi=xi.reshape(batch + (3,)),
+        reaction=reaction.reshape(batch + (len(fixed_idx),)),
+        fixed=fixed_t,
+        residual=res.reshape(batch),
+        converged=converged.reshape(batch),
+        iterations=iters,
+    )

@@ -1,0 +1,157 @@
+"""Resistive force theory: the ground force on one body element from its own velocity.
+
+Each element feels a force that depends only on its velocity split along (t, tangent,
+toward the head) and across (n, normal, to the left) the body. Forces are per unit length
+times the element length (uniform weight along the body: a unit normal load per unit
+length), so the models are scale-free: the local connection depends only on the ratio of
+the coefficients, never on their magnitude; reaction forces come out in units of
+"coefficient x metres of body".
+
+- :class:`ViscousDrag` (linear drag): f = -l (c_t v_t, c_n v_n).
+- :class:`CoulombFriction` (dry friction, force along the unit velocity with anisotropy):
+  f = -l (mu_t v_t, mu_n v_n) / sqrt(v_t^2 + v_n^2 + eps^2).
+  The regularisation eps (m/s) replaces the discontinuous unit vector v/|v| by
+  v/sqrt(|v|^2 + eps^2): smooth, odd in v, within eps/|v| of the true Coulomb force for
+  moving elements; the default 1e-4 m/s is 1e-3 of a typical element speed (~0.1 m/s)
+  at unit shape rate (1 rad/s).
+
+Defaults are the paper's hard ground: isotropic dry friction, mu_t = mu_n = 1. Isotropic
+because the paper's ground is flat hard ground with no preferred direction (no scales or
+wheels on the robot); the value 1 because only ratios matter in the quasi-static balance
+(the connection is invariant under scaling all coefficients). ``drag_ratio`` K = c_n/c_t
+or mu_n/mu_t gives anisotropy.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+class GroundModelError(ValueError):
+    """Bad ground-model parameters (message says which and what is allowed)."""
+
+
+def _positive(name: str, value: float) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise GroundModelError(f"{name} must be a number, got {value!r}") from None
+    if not (math.isfinite(x) and x > 0):
+        raise GroundModelError(f"{name} must be finite and > 0, got {value!r}")
+    return x
+
+
+@dataclass(frozen=True)
+class ViscousDrag:
+    """Linear (viscous) drag, tangential and normal coefficients (force per length per speed)."""
+
+    c_t: float = 1.0
+    c_n: float = 1.0
+
+    is_linear = True
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "c_t", _positive("c_t", self.c_t))
+        object.__setattr__(self, "c_n", _positive("c_n", self.c_n))
+
+    @property
+    def coefficients(self) -> np.ndarray:
+        return np.array([self.c_t, self.c_n])
+
+    def force_components(self, vt: np.ndarray, vn: np.ndarray, length: np.ndarray, jacobian: bool = True
+                         ) -> tuple[np.ndarray, ...]:
+        """(f_t, f_n) and, with jacobian, (df_t/dv_t, df_t/dv_n, df_n/dv_t, df_n/dv_n), elementwise."""
+        ft = -self.c_t * length * vt
+        fn = -self.c_n * length * vn
+        if not jacobian:
+            return ft, fn
+        zero = np.zeros(np.broadcast_shapes(np.shape(vt), np.shape(length)))
+        return ft, fn, zero - self.c_t * length, zero, zero, zero - self.c_n * length
+
+    def force(self, v: np.ndarray, length: np.ndarray) -> np.ndarray:
+        """Force (..., 2) in element axes (t, n) for element velocity v (..., 2) in those axes."""
+        return _stack_force(self, v, length)
+
+    def force_and_jacobian(self, v: np.ndarray, length: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Force (..., 2) and d force / d v (..., 2, 2)."""
+        return _stack_force_and_jacobian(self, v, length)
+
+
+@dataclass(frozen=True)
+class CoulombFriction:
+    """Regularised anisotropic dry friction (see module doc for the formula)."""
+
+    mu_t: float = 1.0
+    mu_n: float = 1.0
+    eps: float = 1e-4
+
+    is_linear = False
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "mu_t", _positive("mu_t", self.mu_t))
+        object.__setattr__(self, "mu_n", _positive("mu_n", self.mu_n))
+        object.__setattr__(self, "eps", _positive("eps", self.eps))
+
+    @property
+    def coefficients(self) -> np.ndarray:
+        return np.array([self.mu_t, self.mu_n])
+
+    def force_components(self, vt: np.ndarray, vn: np.ndarray, length: np.ndarray, jacobian: bool = True
+                         ) -> tuple[np.ndarray, ...]:
+        """(f_t, f_n) and, with jacobian, (df_t/dv_t, df_t/dv_n, df_n/dv_t, df_n/dv_n), elementwise.
+
+        d(v_i / s)/d v_j = (delta_ij - v_i v_j / s^2) / s with s = sqrt(|v|^2 + eps^2).
+        """
+        s2 = vt * vt + vn * vn + self.eps**2
+        k = length / np.sqrt(s2)
+        kt, kn = self.mu_t * k, self.mu_n * k
+        ft, fn = -kt * vt, -kn * vn
+        if not jacobian:
+            return ft, fn
+        q = vt * vn / s2
+        return ft, fn, -kt * (1.0 - vt * vt / s2), kt * q, kn * q, -kn * (1.0 - vn * vn / s2)
+
+    def force(self, v: np.ndarray, length: np.ndarray) -> np.ndarray:
+        """Force (..., 2) in element axes (t, n) for element velocity v (..., 2) in those axes."""
+        return _stack_force(self, v, length)
+
+    def force_and_jacobian(self, v: np.ndarray, length: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Force (..., 2) and d force / d v (..., 2, 2)."""
+        return _stack_force_and_jacobian(self, v, length)
+
+
+GroundModel = ViscousDrag | CoulombFriction
+
+
+def _stack_force(ground: GroundModel, v: np.ndarray, length: np.ndarray) -> np.ndarray:
+    v = np.asarray(v, dtype=float)
+    if v.ndim == 0 or v.shape[-1] != 2:
+        raise GroundModelError(f"element velocity must be (..., 2) = (v_t, v_n), got shape {v.shape}")
+    ft, fn = ground.force_components(v[..., 0], v[..., 1], np.asarray(length, dtype=float), jacobian=False)
+    return np.stack([ft, fn], axis=-1)
+
+
+def _stack_force_and_jacobian(ground: GroundModel, v: np.ndarray, length: np.ndarray
+                              ) -> tuple[np.ndarray, np.ndarray]:
+    v = np.asarray(v, dtype=float)
+    if v.ndim == 0 or v.shape[-1] != 2:
+        raise GroundModelError(f"element velocity must be (..., 2) = (v_t, v_n), got shape {v.shape}")
+    ft, fn, a, b, c, d = ground.force_components(v[..., 0], v[..., 1], np.asarray(length, dtype=float))
+    jac = np.stack([np.stack([a, b], axis=-1), np.stack([c, d], axis=-1)], axis=-2)
+    return np.stack([ft, fn], axis=-1), jac
+GROUND_NAMES = ("viscous", "coulomb")
+
+
+def ground_from_name(name: str, drag_ratio: float = 1.0, eps: float | None = None) -> GroundModel:
+    """"viscous" -> ViscousDrag(1, K); "coulomb" -> CoulombFriction(1, K) with K = drag_ratio."""
+    k = _positive("drag_ratio", drag_ratio)
+    if name == "viscous":
+        if eps is not None:
+            raise GroundModelError("eps (friction regularisation) applies only to the coulomb ground")
+        return ViscousDrag(1.0, k)
+    if name == "coulomb":
+        return CoulombFriction(1.0, k) if eps is None else CoulombFriction(1.0, k, eps)
+    raise GroundModelError(f"unknown ground {name!r}; allowed: {', '.join(GROUND_NAMES)}")
