@@ -1,0 +1,283 @@
+"""Midline geometry of the eight-marker robot: ordering, length, pose, curve and joint angles.
+
+Markers sit along the midline at nominal arc lengths ``s_m`` from the head tip (robot
+description, head to tail). Positions are in the ROS world frame (m, z up); the body moves
+in the x-y plane.
+
+- Ordering: unlabeled markers are assigned to the body's marker slots by continuity with
+  the previous frame (minimum total displacement, each move gated by ``max_jump_m``); the
+  first frame, with no history, is ordered along the chain (nearest-neighbour walk from the
+  end farthest from the centroid) and the head end is the one further along a head
+  direction hint, since the marker spacing is symmetric and cannot tell head from tail.
+  A frame that cannot be ordered is flagged; a marker that is not seen is flagged invalid,
+  never interpolated.
+- Body length: the chord lengths between consecutive valid markers, scaled by the nominal
+  arc they span to the whole body.
+- Centroid and heading: mean of the valid markers; heading is the direction toward the head
+  of the least-squares line of position against arc length (robust to missing markers).
+- Curve: a cubic interpolating spline x(s), y(s) through the valid markers at their nominal
+  arc lengths.
+- Joint angles: links are cut at the yaw joints' arc positions; a link's direction is the
+  chord of the curve between its cuts (pointing to the head) and joint k's angle is
+  link k+1's direction minus link k's (the convention of ``oal_gait.chain``: CCW positive).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.interpolate import CubicSpline, make_interp_spline
+from scipy.optimize import linear_sum_assignment
+
+
+class MidlineError(ValueError):
+    """Bad midline input (shapes, arc lengths); the message says what is allowed."""
+
+
+@dataclass(frozen=True)
+class Ordering:
+    """Result of ordering one frame's markers into the body's slots (head to tail)."""
+
+    indices: np.ndarray  # (N,) index into the input points per slot, -1 when not seen
+    ok: bool  # False: the frame could not be ordered (every slot is then -1)
+    reason: str = ""
+    reordered: bool = False  # the input order was not the continuity order (e.g. a swap)
+
+
+def _check_points(points: np.ndarray, valid: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    p = np.asarray(points, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise MidlineError(f"points must have shape (M, 3), got {p.shape}")
+    ok = np.all(np.isfinite(p), axis=1)
+    if valid is not None:
+        v = np.asarray(valid, dtype=bool).reshape(-1)
+        if v.shape != (p.shape[0],):
+            raise MidlineError(f"valid must have shape ({p.shape[0]},), got {v.shape}")
+        ok &= v
+    return p, ok
+
+
+def chain_order(points: np.ndarray, head_direction: np.ndarray, spacing_m: np.ndarray,
+                tolerance: float = 0.5) -> Ordering:
+    """Order all-visible markers along the body with no history (first frame).
+
+    Walks nearest neighbours from the end farthest from the centroid; every step must be
+    within ``tolerance`` (relative) of the nominal spacing; the head is the end further
+    along ``head_direction`` (xy).
+    """
+    p, ok = _check_points(points, None)
+    n = spacing_m.shape[0] + 1
+    if p.shape[0] != n or not np.all(ok):
+        return Ordering(np.full(n, -1), False, f"first frame needs all {n} markers, got {int(ok.sum())}")
+    centre = p.mean(axis=0)
+    start = int(np.argmax(np.linalg.norm(p - centre, axis=1)))
+    path, left = [start], set(range(n)) - {start}
+    while left:
+        rest = np.array(sorted(left))
+        d = np.linalg.norm(p[rest] - p[path[-1]], axis=1)
+        nxt = int(rest[np.argmin(d)])
+        path.append(nxt)
+        left.remove(nxt)
+    steps = np.linalg.norm(np.diff(p[path], axis=0), axis=1)
+    for order in (path, path[::-1]):
+        nominal = spacing_m if order is path else spacing_m[::-1]
+        if np.all(np.abs(steps - nominal) <= tolerance * nominal):
+            break
+    else:
+        return Ordering(np.full(n, -1), False, "markers do not form a chain with the nominal spacing")
+    hd = np.asarray(head_direction, dtype=float)[:2]
+    along = (p[path[0], :2] - p[path[-1], :2]) @ hd / max(np.linalg.norm(hd), 1e-12)
+    body = float(np.sum(spacing_m))
+    if abs(along) < 0.25 * body:
+        return Ordering(np.full(n, -1), False, "head/tail ambiguous: body across the head direction hint")
+    idx = np.array(path if along > 0 else path[::-1])
+    steps_idx = np.linalg.norm(np.diff(p[idx], axis=0), axis=1)
+    if not np.all(np.abs(steps_idx - spacing_m) <= tolerance * spacing_m):
+        return Ordering(np.full(n, -1), False, "marker spacing does not match the body head to tail")
+    return Ordering(idx, True, reordered=not np.array_equal(idx, np.arange(n)))
+
+
+def continuity_order(points: np.ndarray, valid: np.ndarray | None, previous: np.ndarray,
+                     max_jump_m: float) -> Ordering:
+    """Assign points to slots by minimum total displacement from ``previous`` (N, 3; NaN = unknown)."""
+    p, ok = _check_points(points, valid)
+    prev = np.asarray(previous, dtype=float)
+    n = prev.shape[0]
+    known = np.all(np.isfinite(prev), axis=1)
+    cand = np.flatnonzero(ok)
+    idx = np.full(n, -1)
+    if not np.any(known):
+        return Ordering(idx, False, "no previous marker positions to follow")
+    if cand.size == 0:
+        return Ordering(idx, True)
+    slots = np.flatnonzero(known)
+    cost = np.linalg.norm(prev[slots][:, None, :2] - p[cand][None, :, :2], axis=2)
+    big = 1e6
+    gated = np.where(cost <= max_jump_m, cost, big)
+    rows, cols = linear_sum_assignment(gated)
+    for r_, c_ in zip(rows, cols, strict=True):
+        if gated[r_, c_] < big:
+            idx[slots[r_]] = cand[c_]
+    return Ordering(idx, True, reordered=bool(np.any((idx >= 0) & (idx != np.arange(n)))))
+
+
+class MarkerTracker:
+    """Keeps the last seen position of every slot and orders each new frame by continuity."""
+
+    def __init__(self, marker_s_m: np.ndarray, max_jump_m: float = 0.04,
+                 head_direction: tuple[float, float] = (1.0, 0.0)) -> None:
+        s = np.asarray(marker_s_m, dtype=float)
+        if s.ndim != 1 or s.size < 2 or np.any(np.diff(s) <= 0):
+            raise MidlineError(f"marker arc lengths must be >= 2 increasing values, got {s.tolist()}")
+        if not (math.isfinite(max_jump_m) and max_jump_m > 0):
+            raise MidlineError(f"max_jump_m must be > 0, got {max_jump_m}")
+        self.s = s
+        self.spacing = np.diff(s)
+        self.max_jump_m = float(max_jump_m)
+        self.head_direction = np.asarray(head_direction, dtype=float)
+        self.last = np.full((s.size, 3), np.nan)
+
+    def reset(self) -> None:
+        self.last[:] = np.nan
+
+    def order(self, points: np.ndarray, valid: np.ndarray | None = None, trusted: bool = False) -> Ordering:
+        """Order ``points`` into the slots.
+
+        ``trusted``: the points already come in slot order (a named marker set or labeled
+        ids); continuity then only checks it, and a swap it finds is corrected.
+        """
+        p, ok = _check_points(points, valid)
+        n = self.s.size
+        if trusted and p.shape[0] != n:
+            raise MidlineError(f"trusted order needs exactly {n} points, got {p.shape[0]}")
+        if not np.any(np.all(np.isfinite(self.last), axis=1)):
+            if trusted:
+                res = Ordering(np.where(ok, np.arange(n), -1), True)
+            else:
+                res = chain_order(p[ok], self.head_direction, self.spacing)
+                if res.ok:
+                    res = Ordering(np.flatnonzero(ok)[res.indices], True, reordered=res.reordered)
+        else:
+            res = continuity_order(p, ok, self.last, self.max_jump_m)
+            if trusted and res.ok:
+                # A labeled marker that continuity could not place keeps its label when its
+                # own slot is still free (e.g. it reappears after an occlusion).
+                idx = res.indices.copy()
+                used = set(idx[idx >= 0].tolist())
+                for k in range(n):
+                    if idx[k] < 0 and ok[k] and k not in used and not np.all(np.isfinite(self.last[k])):
+                        idx[k] = k
+                res = Ordering(idx, True, reordered=bool(np.any((idx >= 0) & (idx != np.arange(n)))))
+            elif not trusted and res.ok:
+                # Markers not seen for a while are re-acquired when exactly one point is left over.
+                idx = res.indices.copy()
+                unused = sorted(set(np.flatnonzero(ok).tolist()) - set(idx[idx >= 0].tolist()))
+                empty = np.flatnonzero((idx < 0) & ~np.all(np.isfinite(self.last), axis=1))
+                if len(unused) == 1 and empty.size == 1:
+                    idx[empty[0]] = unused[0]
+                res = Ordering(idx, True, reordered=res.reordered)
+        if res.ok:
+            seen = res.indices >= 0
+            self.last[seen] = p[res.indices[seen]]
+        return res
+
+    def apply(self, points: np.ndarray, ordering: Ordering) -> tuple[np.ndarray, np.ndarray]:
+        """(N, 3) positions in slot order (NaN where not seen) and (N,) validity."""
+        p = np.asarray(points, dtype=float)
+        out = np.full((self.s.size, 3), np.nan)
+        seen = ordering.indices >= 0
+        out[seen] = p[ordering.indices[seen]]
+        return out, seen
+
+
+def _valid(positions: np.ndarray, valid: np.ndarray | None) -> np.ndarray:
+    return _check_points(positions, valid)[1]
+
+
+def centroid(positions: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
+    """Mean of the valid markers (3,); NaN when none is valid."""
+    p = np.asarray(positions, dtype=float)
+    ok = _valid(p, valid)
+    return p[ok].mean(axis=0) if np.any(ok) else np.full(3, np.nan)
+
+
+def heading(positions: np.ndarray, s_m: np.ndarray, valid: np.ndarray | None = None) -> float:
+    """Yaw (rad, CCW about z) of the body's tail-to-head direction; NaN with < 2 valid markers."""
+    p = np.asarray(positions, dtype=float)
+    ok = _valid(p, valid)
+    s = np.asarray(s_m, dtype=float)
+    if ok.sum() < 2:
+        return math.nan
+    ss = s[ok] - s[ok].mean()
+    slope = ss @ (p[ok, :2] - p[ok, :2].mean(axis=0)) / (ss @ ss)
+    return math.atan2(-slope[1], -slope[0])  # s grows toward the tail
+
+
+def marker_arc_length(positions: np.ndarray, valid: np.ndarray | None = None) -> float:
+    """Sum of chords between consecutive valid markers (m)."""
+    p = np.asarray(positions, dtype=float)
+    ok = _valid(p, valid)
+    q = p[ok]
+    return float(np.sum(np.linalg.norm(np.diff(q, axis=0), axis=1))) if q.shape[0] >= 2 else math.nan
+
+
+def body_length(positions: np.ndarray, s_m: np.ndarray, body_length_m: float,
+                valid: np.ndarray | None = None) -> float:
+    """Body length estimated from the marker spacing: measured arc scaled by nominal arc spanned."""
+    ok = _valid(positions, valid)
+    s = np.asarray(s_m, dtype=float)[ok]
+    if s.size < 2:
+        return math.nan
+    return marker_arc_length(positions, valid) * body_length_m / float(s[-1] - s[0])
+
+
+@dataclass(frozen=True)
+class MidlineCurve:
+    """Smooth planar curve through the valid markers, parametrised by nominal arc length."""
+
+    spline: Any  # CubicSpline or BSpline: callable, with .derivative()
+    s_min: float
+    s_max: float
+
+    def __call__(self, s: np.ndarray | float) -> np.ndarray:
+        return np.asarray(self.spline(np.asarray(s, dtype=float)))
+
+    def tangent_angle(self, s: np.ndarray | float) -> np.ndarray:
+        d = np.asarray(self.spline.derivative()(np.asarray(s, dtype=float)))
+        return np.arctan2(-d[..., 1], -d[..., 0])  # direction toward the head
+
+
+def fit_curve(positions: np.ndarray, s_m: np.ndarray, valid: np.ndarray | None = None) -> MidlineCurve:
+    """Interpolating cubic spline (natural ends) x(s), y(s); linear/quadratic with 2-3 markers."""
+    p = np.asarray(positions, dtype=float)
+    ok = _valid(p, valid)
+    s = np.asarray(s_m, dtype=float)
+    if s.shape != (p.shape[0],):
+        raise MidlineError(f"s_m must have shape ({p.shape[0]},), got {s.shape}")
+    if ok.sum() < 2:
+        raise MidlineError(f"a curve needs at least 2 valid markers, got {int(ok.sum())}")
+    xs, ys = s[ok], p[ok, :2]
+    spline: Any
+    if xs.size >= 4:
+        spline = CubicSpline(xs, ys, bc_type="natural", axis=0)
+    else:
+        spline = make_interp_spline(xs, ys, k=xs.size - 1, axis=0)
+    return MidlineCurve(spline, float(xs[0]), float(xs[-1]))
+
+
+def joint_angles_from_curve(curve: MidlineCurve, joint_s_m: np.ndarray, body_length_m: float) -> np.ndarray:
+    """Estimated yaw joint angles (rad), head to tail, from the curve's link chords.
+
+    Links are cut at 0, the joints' arc positions and the body length; the curve is
+    evaluated (extrapolated by the end polynomials outside the markers) at the cuts.
+    """
+    cuts = np.concatenate([[0.0], np.asarray(joint_s_m, dtype=float), [float(body_length_m)]])
+    if np.any(np.diff(cuts) <= 0):
+        raise MidlineError(f"joint arc positions must increase within (0, {body_length_m}), got {joint_s_m}")
+    pts = curve(cuts)
+    toward_head = pts[:-1] - pts[1:]
+    alpha = np.arctan2(toward_head[:, 1], toward_head[:, 0])
+    return np.asarray((np.diff(alpha) + np.pi) % (2 * np.pi) - np.pi)
