@@ -1,0 +1,235 @@
+"""`gait_generator`: the ROS 2 node that turns a gait of the library into joint commands.
+
+A thin shell over :mod:`oal_gait.gait_schedule` (the state machine) and
+:mod:`oal_gait.gaitlib` (the gaits). Run as ``ros2 run oal_gait gait_generator`` or
+``oal gait-node``, e.g. ``--ros-args --params-file config/params/sparse_posts_ellipse.yaml``.
+
+Interface (the project's ROS contract):
+  * parameters: see :data:`oal_gait.gait_schedule.PARAMETERS` (each declared with its
+    description, validated; a rejected change returns the reason);
+  * publishes ``joint_commands`` (sensor_msgs/JointState, yaw joints joint_1 .. joint_11,
+    rad and rad/s) at rate_hz, stamped with the exact time t0 + k / rate_hz the sample is
+    computed for; the gait's phase comes from that time, so a late callback skips ahead
+    instead of stretching the gait;
+  * publishes ``gait_state`` (diagnostic_msgs/DiagnosticArray, one status ``gait_generator``)
+    on every change of state or cycle and at 10 Hz, and ``diagnostics`` at 1 Hz;
+  * services ``~/start`` and ``~/stop`` (std_srvs/Trigger).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from .gait_schedule import (
+    PARAMETERS,
+    GaitSchedule,
+    GeneratorSettings,
+    Sample,
+    SettingsError,
+    settings_from_parameters,
+)
+from .gaitlib import GaitLibraryError
+from .robot import RobotConfigError, load_robot
+
+NODE_NAME = "gait_generator"
+STATE_PERIOD_S = 0.1
+DIAGNOSTICS_PERIOD_S = 1.0
+
+
+def _stamp(ns: int) -> Time:
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+class GaitGenerator(Node):
+    """Publishes the commanded yaw joint angles of the selected gait, clock-driven."""
+
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME)
+        robot = load_robot()
+        self._joint_names = list(robot.yaw_joint_names)
+        self._robot_limits = robot.yaw_limits_rad()
+        for name, (default, description) in PARAMETERS.items():
+            # float parameters also take integers (`period_s: 2`); settings_from_parameters checks the types
+            self.declare_parameter(name, default, ParameterDescriptor(
+                description=description, dynamic_typing=isinstance(default, float)))
+        self._settings = settings_from_parameters(self._values(), self._joint_names, self._robot_limits)
+        self._pending: GeneratorSettings | None = None
+        self._schedule = GaitSchedule(self._settings.motion(), self._settings.cycles, self._settings.ramp_s)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+
+        self._commands = self.create_publisher(JointState, "joint_commands", 10)
+        self._state_pub = self.create_publisher(DiagnosticArray, "gait_state", 10)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
+        self.create_service(Trigger, "~/start", self._on_start)
+        self.create_service(Trigger, "~/stop", self._on_stop)
+
+        self._published = self._skipped = self._clamped = 0
+        self._last_state: tuple[str, int, str] | None = None
+        self._last_state_ns = 0
+        self._epoch_ns = self.get_clock().now().nanoseconds
+        self._timer = None
+        self._start_grid(self._epoch_ns)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
+        s = self._settings
+        self.get_logger().info(
+            f"gait {s.gait.name!r} from {s.gait.file} ({s.gait.source.kind}), period {s.period_s:g} s, "
+            f"{s.cycles or 'unlimited'} cycles, {s.rate_hz:g} Hz, amplitude_scale {s.amplitude_scale:g}, "
+            f"peak {float(np.max(s.peak_rad)):.3f} rad of limit {float(np.min(s.limits_rad)):.3f} rad")
+        if s.start_on_launch:
+            ok, message = self._schedule.start(0.0)
+            self.get_logger().info(message)
+
+    # ------------------------------------------------------------------ parameters
+    def _values(self, overrides: dict | None = None) -> dict:
+        values = {name: self.get_parameter(name).value for name in PARAMETERS}
+        values.update(overrides or {})
+        return values
+
+    def _validate_parameters(self, params) -> SetParametersResult:
+        overrides = {p.name: p.value for p in params if p.name in PARAMETERS}
+        if not overrides:
+            return SetParametersResult(successful=True)
+        try:
+            self._pending = settings_from_parameters(self._values(overrides), self._joint_names, self._robot_limits)
+        except SettingsError as exc:
+            self.get_logger().warning(f"rejected parameter change {overrides}: {exc}")
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, params) -> None:
+        new, old = self._pending, self._settings
+        self._pending = None
+        if new is None:
+            return
+        self._settings = new
+        t = self._now_s()
+        if (new.gait.name, new.gait.file, new.period_s, new.amplitude_scale) != \
+                (old.gait.name, old.gait.file, old.period_s, old.amplitude_scale):
+            self.get_logger().info(self._schedule.request(new.motion(), t))
+        if new.cycles != old.cycles:
+            self._schedule.set_cycles(new.cycles, t)
+        if new.ramp_s != old.ramp_s:
+            self._schedule.set_ramp(new.ramp_s)
+        if new.rate_hz != old.rate_hz:
+            self._start_grid(self.get_clock().now().nanoseconds)
+
+    # ------------------------------------------------------------------ timing
+    def _start_grid(self, t0_ns: int) -> None:
+        """(Re)start the sample grid t0 + k / rate_hz and the timer that walks it."""
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+        self._t0_ns, self._rate, self._k = t0_ns, self._settings.rate_hz, -1
+        self._timer = self.create_timer(1.0 / self._rate, self._tick)
+
+    def _grid_ns(self, k: int) -> int:
+        return self._t0_ns + round(k * 1e9 / self._rate)
+
+    def _now_s(self) -> float:
+        """Schedule time of the next grid sample: events take effect exactly on a sample."""
+        now = self.get_clock().now().nanoseconds
+        k = max(self._k + 1, math.ceil((now - self._t0_ns) * self._rate * 1e-9 - 1e-6))
+        return (self._grid_ns(k) - self._epoch_ns) * 1e-9
+
+    def _tick(self) -> None:
+        now = self.get_clock().now().nanoseconds
+        k = math.floor((now - self._t0_ns) * self._rate * 1e-9 + 1e-6)
+        if k <= self._k:
+            return
+        if self._k >= 0:
+            self._skipped += k - self._k - 1
+        self._k = k
+        stamp_ns = self._grid_ns(k)
+        sample = self._schedule.sample((stamp_ns - self._epoch_ns) * 1e-9)
+        limits = self._settings.limits_rad
+        positions = np.clip(sample.positions, -limits, limits)
+        if not np.array_equal(positions, sample.positions):  # never expected: gaits are validated
+            self._clamped += 1
+            self.get_logger().error(f"clamped a command beyond the joint limits: {sample.positions.tolist()}")
+        msg = JointState()
+        msg.header.stamp = _stamp(stamp_ns)
+        msg.name = self._joint_names
+        msg.position = positions.tolist()
+        msg.velocity = sample.velocities.tolist()
+        self._commands.publish(msg)
+        self._published += 1
+        key = (sample.state, sample.cycle, sample.gait)
+        if key != self._last_state or stamp_ns - self._last_state_ns >= STATE_PERIOD_S * 1e9:
+            self._publish_state(sample, stamp_ns)
+            self._last_state, self._last_state_ns = key, stamp_ns
+
+    # ------------------------------------------------------------------ outputs
+    def _publish_state(self, sample: Sample, stamp_ns: int) -> None:
+        status = DiagnosticStatus(level=DiagnosticStatus.OK, name=NODE_NAME, message=sample.state,
+                                  hardware_id=sample.gait)
+        pairs = {
+            "gait": sample.gait, "cycle": str(sample.cycle), "phase": f"{sample.phase:.9f}",
+            "running": "true" if sample.running else "false", "period_s": repr(sample.period_s),
+            "state": sample.state, "cycles": str(sample.cycles), "envelope": f"{sample.envelope:.9f}",
+            "blend": "" if sample.blend is None else f"{sample.blend:.9f}",
+        }
+        status.values = [KeyValue(key=k, value=v) for k, v in pairs.items()]
+        msg = DiagnosticArray()
+        msg.header.stamp = _stamp(stamp_ns)
+        msg.status = [status]
+        self._state_pub.publish(msg)
+
+    def _publish_diagnostics(self) -> None:
+        level = DiagnosticStatus.OK if not (self._skipped or self._clamped) else DiagnosticStatus.WARN
+        message = "ok" if level == DiagnosticStatus.OK else \
+            f"{self._skipped} samples skipped (late callbacks), {self._clamped} commands clamped"
+        status = DiagnosticStatus(level=level, name=f"{NODE_NAME}: schedule", message=message, hardware_id=NODE_NAME)
+        pairs = {"gait": self._schedule.motion.gait.name, "rate_hz": repr(self._rate),
+                 "published": str(self._published), "skipped": str(self._skipped), "clamped": str(self._clamped)}
+        status.values = [KeyValue(key=k, value=v) for k, v in pairs.items()]
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.status = [status]
+        self._diag_pub.publish(msg)
+
+    # ------------------------------------------------------------------ services
+    def _on_start(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        response.success, response.message = self._schedule.start(self._now_s())
+        self.get_logger().info(f"~/start: {response.message}")
+        return response
+
+    def _on_stop(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        response.success, response.message = self._schedule.stop(self._now_s())
+        self.get_logger().info(f"~/stop: {response.message}")
+        return response
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of `gait_generator` and `oal gait-node`; exit 0 on SIGINT/SIGTERM, 1 on bad settings."""
+    rclpy.init(args=args)
+    node: GaitGenerator | None = None
+    code = 0
+    try:
+        node = GaitGenerator()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (SettingsError, GaitLibraryError, RobotConfigError, ParameterException) as exc:
+        rclpy.logging.get_logger(NODE_NAME).error(f"cannot start: {exc}")
+        code = 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
