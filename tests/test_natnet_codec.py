@@ -1,0 +1,210 @@
+"""NatNet codec: byte layouts against hand-built packets, round trips for 3.0-4.1, specific errors."""
+
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+import pytest
+
+from oal_tracking import natnet as nn
+
+VERSIONS = ["3.0", "3.1", "4.0", "4.1"]
+
+
+def _labeled(n: int, seed: int = 0) -> nn.LabeledMarkers:
+    rng = np.random.default_rng(seed)
+    return nn.LabeledMarkers((65536 + np.arange(n) + 1).astype(np.int32), rng.random((n, 3)).astype(np.float32),
+                             np.full(n, 0.012, np.float32), np.array([4, 1, 0x18, 0, 0, 0, 0, 0][:n], np.int16),
+                             rng.random(n).astype(np.float32) * 1e-3)
+
+
+def _rb(i: int) -> nn.RigidBody:
+    return nn.RigidBody(i, np.array([i, 2.0, 3.0], np.float32), np.array([0, 0, 0.6, 0.8], np.float32), 0.5, 1)
+
+
+def _full_frame(version: str) -> nn.Frame:
+    v = nn.Version.parse(version)
+    assets = (nn.Asset(7, (_rb(3),), _labeled(2, 5)),) if v.has_assets else ()
+    return nn.Frame(
+        123456, (nn.MarkerSet("snake", np.arange(24, dtype=np.float32).reshape(8, 3)),
+                 nn.MarkerSet("all", np.ones((3, 3), np.float32))),
+        np.full((2, 3), 0.5, np.float32), (_rb(1), _rb(2)), (nn.Skeleton(9, (_rb(4), _rb(5))),), assets,
+        _labeled(8), (nn.AnalogDevice(1, (np.array([1.0, 2.0], np.float32), np.array([3.0], np.float32))),),
+        (nn.AnalogDevice(2, (np.array([4.0], np.float32),)),), 11, 12, 34.5, 10**12, 10**12 + 5, 10**12 + 9,
+        77 if v.has_precision_timestamp else 0, 88 if v.has_precision_timestamp else 0, 3)
+
+
+def _assert_frames_equal(a: nn.Frame, b: nn.Frame) -> None:
+    assert a.frame_number == b.frame_number
+    assert [m.name for m in a.marker_sets] == [m.name for m in b.marker_sets]
+    for x, y in zip(a.marker_sets, b.marker_sets, strict=True):
+        np.testing.assert_array_equal(x.positions, y.positions)
+    np.testing.assert_array_equal(a.unlabeled_markers, b.unlabeled_markers)
+    for f in ("ids", "positions", "sizes", "params", "residuals"):
+        np.testing.assert_array_equal(getattr(a.labeled_markers, f), getattr(b.labeled_markers, f))
+    assert [(r.id, r.params, r.mean_error) for r in a.rigid_bodies] == [(r.id, r.params, r.mean_error)
+                                                                         for r in b.rigid_bodies]
+    assert len(a.skeletons) == len(b.skeletons) and len(a.assets) == len(b.assets)
+    for fld in ("timecode", "timecode_sub", "timestamp", "mid_exposure_ticks", "data_received_ticks",
+                "transmit_ticks", "precision_seconds", "precision_fraction", "params"):
+        assert getattr(a, fld) == getattr(b, fld), fld
+    assert [[c.tolist() for c in d.channels] for d in a.force_plates] == \
+        [[c.tolist() for c in d.channels] for d in b.force_plates]
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_round_trip_keeps_every_field(version):
+    v = nn.Version.parse(version)
+    f = _full_frame(version)
+    back = nn.decode_frame(nn.encode_frame(f, v), v)
+    _assert_frames_equal(f, back)
+    assert back.is_recording and back.tracked_models_changed
+    assert back.latency_s(10_000_000) == pytest.approx(9 / 10_000_000)
+    assert back.labeled_markers.occluded.tolist() == [False, True, False, False, False, False, False, False]
+    if v.has_assets:
+        assert back.assets[0].id == 7 and len(back.assets[0].markers) == 2
+
+
+def _hand_built_41() -> bytes:
+    """An 8-marker 4.1 frame built field by field from the protocol notes, independent of the codec."""
+    p = struct.pack("<i", 42)
+    ms = b"snake\0" + struct.pack("<i", 2) + struct.pack("<6f", 1, 2, 3, 4, 5, 6)
+    p += struct.pack("<ii", 1, len(ms)) + ms
+    p += struct.pack("<ii", 0, 0)  # legacy unlabeled
+    rb = struct.pack("<i3f4ffh", 5, 0.1, 0.2, 0.3, 0, 0, 0, 1, 0.001, 1)
+    p += struct.pack("<ii", 1, len(rb)) + rb
+    p += struct.pack("<ii", 0, 0)  # skeletons
+    p += struct.pack("<ii", 0, 0)  # assets (4.1)
+    lm = struct.pack("<i3ffhf", (1 << 16) | 3, 1, 2, 3, 0.014, 0x01, 0.0007)
+    p += struct.pack("<ii", 1, len(lm)) + lm
+    p += struct.pack("<ii", 0, 0) + struct.pack("<ii", 0, 0)  # force plates, devices
+    p += struct.pack("<IIdQQQii", 7, 8, 1.25, 1000, 2000, 3000, 9, 10) + struct.pack("<h", 2)
+    return struct.pack("<HH", 7, len(p)) + p
+
+
+def test_decoder_reads_a_hand_built_41_packet():
+    f = nn.decode_frame(_hand_built_41(), nn.Version(4, 1))
+    assert f.frame_number == 42
+    assert f.marker_sets[0].name == "snake"
+    assert f.marker_sets[0].positions.tolist() == [[1, 2, 3], [4, 5, 6]]
+    assert f.rigid_bodies[0].id == 5 and f.rigid_bodies[0].tracking_valid
+    assert f.labeled_markers.ids.tolist() == [(1 << 16) | 3]
+    assert f.labeled_markers.occluded.tolist() == [True]
+    assert f.labeled_markers.residuals[0] == pytest.approx(0.0007)
+    assert (f.mid_exposure_ticks, f.data_received_ticks, f.transmit_ticks) == (1000, 2000, 3000)
+    assert (f.precision_seconds, f.precision_fraction, f.timestamp) == (9, 10, 1.25)
+    assert f.tracked_models_changed and not f.is_recording
+    # The encoder produces the very same bytes.
+    assert nn.encode_frame(f, nn.Version(4, 1)) == _hand_built_41()
+
+
+def test_frames_are_gated_on_the_version():
+    data = _hand_built_41()
+    for other in ("3.0", "3.1", "4.0"):
+        with pytest.raises(nn.NatNetError):
+            nn.decode_frame(data, nn.Version.parse(other))
+    f = _full_frame("4.0")
+    with pytest.raises(nn.NatNetError):
+        nn.decode_frame(nn.encode_frame(f, nn.Version(4, 0)), nn.Version(3, 0))
+    assert len(nn.encode_frame(f, nn.Version(4, 0))) - len(nn.encode_frame(f, nn.Version(3, 1))) == 8
+
+
+def test_specific_errors():
+    v = nn.Version(4, 1)
+    good = _hand_built_41()
+    with pytest.raises(nn.TruncatedPacket, match="announces"):
+        nn.decode_frame(good[:-3], v)
+    with pytest.raises(nn.OversizedPacket, match="beyond"):
+        nn.decode_frame(good + b"\0", v)
+    with pytest.raises(nn.TruncatedPacket, match="shorter than the 4-byte"):
+        nn.split_packet(b"\x07\x00")
+    # Header consistent, but the frame itself ends early / late.
+    short = good[4:-3]
+    with pytest.raises(nn.TruncatedPacket, match="frame suffix|frame params"):
+        nn.decode_frame(struct.pack("<HH", 7, len(short)) + short, v)
+    long = good[4:] + b"xx"
+    with pytest.raises(nn.OversizedPacket, match="unexpected bytes"):
+        nn.decode_frame(struct.pack("<HH", 7, len(long)) + long, v)
+    # A block size that disagrees with its contents.
+    bad = bytearray(good)
+    struct.pack_into("<i", bad, 4 + 8, 99)
+    with pytest.raises(nn.MalformedPacket, match="block size|block announces"):
+        nn.decode_frame(bytes(bad), v)
+    # A count larger than the packet.
+    bad = bytearray(good)
+    struct.pack_into("<i", bad, 4 + 4, 10**6)
+    with pytest.raises(nn.TruncatedPacket, match="marker sets need"):
+        nn.decode_frame(bytes(bad), v)
+    bad = bytearray(good)
+    struct.pack_into("<i", bad, 4, -5)
+    with pytest.raises(nn.MalformedPacket, match="negative frame number"):
+        nn.decode_frame(bytes(bad), v)
+    with pytest.raises(nn.UnsupportedVersion, match="supported: 3.0, 3.1, 4.0, 4.1"):
+        nn.Version.parse("2.9")
+    with pytest.raises(nn.UnsupportedVersion):
+        nn.Version.parse("four")
+
+
+def test_server_info_and_connect():
+    info = nn.ServerInfo("Motive", (3, 1, 0, 0), (4, 1, 0, 0), 10_000_000, 1511, True, "239.255.42.99")
+    pkt = nn.encode_server_info(info)
+    assert struct.unpack_from("<HH", pkt) == (nn.NAT_SERVERINFO, 279)
+    assert pkt[4:10] == b"Motive" and pkt[4 + 260:4 + 264] == bytes((4, 1, 0, 0))
+    assert struct.unpack_from("<QH?4B", pkt, 4 + 264) == (10_000_000, 1511, True, 239, 255, 42, 99)
+    msg_id, payload = nn.split_packet(pkt)
+    assert nn.decode_server_info(payload) == info
+    with pytest.raises(nn.TruncatedPacket):
+        nn.decode_server_info(payload[:-1])
+    with pytest.raises(nn.UnsupportedVersion):
+        nn.decode_server_info(nn.split_packet(nn.encode_server_info(
+            nn.ServerInfo("Motive", (2, 0, 0, 0), (2, 10, 0, 0), 1, 1511, False, "239.255.42.99")))[1])
+    c = nn.encode_connect(nn.Version(4, 1))
+    assert c[4:8] == b"Ping" and struct.unpack_from("<HH", c) == (0, 271) and c[4 + 265:4 + 269] == b"\x04\x01\0\0"
+    assert nn.decode_connect(nn.split_packet(c)[1]) == nn.Version(4, 1)
+    assert nn.decode_connect(b"Ping\0") is None
+    # The official samples append a NUL to size-0 requests: servers accept it, clients never for data.
+    ka = nn.encode_packet(nn.NAT_KEEPALIVE) + b"\0"
+    assert nn.split_packet(ka, allow_trailing=True)[0] == nn.NAT_KEEPALIVE
+    with pytest.raises(nn.OversizedPacket):
+        nn.split_packet(ka)
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_model_definitions_round_trip(version):
+    v = nn.Version.parse(version)
+    defs = nn.ModelDefinitions((
+        nn.MarkerSetDescription("snake", tuple(f"m{k}" for k in range(1, 9))),
+        nn.RigidBodyDescription("body", 1, -1, (0.0, 0.1, 0.0), np.ones((2, 3), np.float32), (3, 4),
+                                ("a", "b") if v.major >= 4 else ()),
+        nn.SkeletonDescription("sk", 2, (nn.RigidBodyDescription("bone", 3, 1, (0, 0, 0)),)),
+        nn.CameraDescription("cam1", (1.0, 2.0, 3.0), (0.0, 0.0, 0.0, 1.0)),
+    ))
+    msg_id, payload = nn.split_packet(nn.encode_model_definitions(defs, v))
+    back = nn.decode_model_definitions(payload, v)
+    assert msg_id == nn.NAT_MODELDEF
+    assert back.marker_sets["snake"].marker_names == defs.descriptions[0].marker_names
+    rb = back.rigid_bodies[0]
+    assert (rb.name, rb.id, rb.parent_id, rb.marker_labels) == ("body", 1, -1, (3, 4))
+    assert rb.marker_names == (("a", "b") if v.major >= 4 else ())
+    assert isinstance(back.descriptions[2], nn.SkeletonDescription) and back.descriptions[2].rigid_bodies[0].name == "bone"
+    assert back.descriptions[3] == defs.descriptions[3]
+    if v.has_block_sizes:  # unknown kinds are skipped by their size only in 4.1+
+        opaque = nn.ModelDefinitions((nn.OpaqueDescription(nn.DESC_FORCEPLATE, b"abc"),))
+        assert nn.decode_model_definitions(nn.split_packet(nn.encode_model_definitions(opaque, v))[1], v) == opaque
+    else:
+        raw = struct.pack("<ii", 1, nn.DESC_FORCEPLATE) + b"abc"
+        with pytest.raises(nn.MalformedPacket, match="not supported"):
+            nn.decode_model_definitions(raw, v)
+
+
+def test_names_are_bounded_and_utf8():
+    v = nn.Version(3, 0)
+    f = nn.Frame(1, (nn.MarkerSet("x" * 300, np.zeros((1, 3), np.float32)),))
+    with pytest.raises(nn.MalformedPacket, match="name"):
+        nn.encode_frame(f, v)
+    good = nn.encode_frame(nn.Frame(1, (nn.MarkerSet("ab", np.zeros((1, 3), np.float32)),)), v)
+    bad = bytearray(good)
+    bad[12] = 0xFF  # first name byte: invalid UTF-8
+    with pytest.raises(nn.MalformedPacket, match="UTF-8"):
+        nn.decode_frame(bytes(bad), v)
