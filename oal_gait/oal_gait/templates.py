@@ -15,8 +15,12 @@
    theta = orientation; the sign of phi is the direction of travel (phi > 0 clockwise in
    the (w1, w2) plane, phi < 0 counter-clockwise).
 
-The collection is the union of the lattice vertices visited by the effective paths (each
-vertex counted once, so a stretch shared by many paths does not outweigh the rest).
+The collection fitted is every vertex of every effective path (a stretch that many paths
+share counts once per path, so the fit follows where the effective gaits actually go; the
+plain union of visited vertices fills most of the lattice when many starts are effective
+and then says nothing about shape). For a post side, the effective paths of the left and
+the right post are fitted together: they are point mirrors (w -> -w), so the fit is
+centred on the shape origin like the ellipse family it is turned into.
 """
 
 from __future__ import annotations
@@ -57,15 +61,17 @@ class EllipseFit:
 
 
 def fit_ellipse(points: np.ndarray) -> EllipseFit:
-    """Direct least-squares ellipse through (m, 2) points, m >= 5 (Halir & Flusser 1998)."""
+    """Direct least-squares ellipse through (m, 2) points, >= 5 distinct (Halir & Flusser 1998).
+
+    Every row counts (a repeated point weighs more)."""
     pts = np.asarray(points, dtype=float)
     if pts.ndim != 2 or pts.shape[1] != 2:
         raise TemplateError(f"ellipse fit needs an (m, 2) array of points, got shape {pts.shape}")
     if not np.all(np.isfinite(pts)):
         raise TemplateError("ellipse fit: points contain non-finite values")
-    pts = np.unique(pts, axis=0)
-    if pts.shape[0] < 5:
-        raise TemplateError(f"ellipse fit needs at least 5 distinct points, got {pts.shape[0]}")
+    distinct = np.unique(pts, axis=0).shape[0]
+    if distinct < 5:
+        raise TemplateError(f"ellipse fit needs at least 5 distinct points, got {distinct}")
     mean = pts.mean(axis=0)
     scale = float(np.sqrt(np.mean(np.sum((pts - mean) ** 2, axis=1))))
     if scale == 0:
@@ -158,10 +164,11 @@ class EffectivePaths:
     def count(self) -> int:
         return len(self.paths)
 
-    def union_points(self) -> np.ndarray:
+    def points(self) -> np.ndarray:
+        """Every vertex of every path, (sum of path lengths, 2)."""
         if not self.paths:
             return np.zeros((0, 2))
-        return np.unique(np.concatenate(self.paths), axis=0)
+        return np.concatenate(self.paths)
 
 
 def effective_paths(dag: Dag, threshold: float) -> EffectivePaths:

@@ -1,0 +1,99 @@
+"""`oal optimize`: the lattice gait optimizer for one post (paper Sec. "Numerical Optimization")."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def add_model_args(p: argparse.ArgumentParser) -> None:
+    """Model options shared with `oal gm point` (the body frame is set by the contact link)."""
+    p.add_argument("--links", type=int, default=None,
+                   help="equal links of total length 1 instead of the robot of config/robot.yaml")
+    p.add_argument("--modes", choices=("serpenoid", "identity"), default="serpenoid",
+                   help="shape modes: the paper's serpenoid basis, or identity (two-joint swimmer)")
+    p.add_argument("--fs", type=float, default=0.5, help="spatial frequency of the serpenoid basis (default 0.5)")
+    p.add_argument("--ground", choices=("coulomb", "viscous"), default="coulomb",
+                   help="ground model: dry Coulomb friction (default, the paper's hard ground) or viscous drag")
+    p.add_argument("--drag-ratio", type=float, default=1.0,
+                   help="anisotropy mu_n/mu_t or c_n/c_t (default 1: isotropic)")
+    p.add_argument("--grid", type=int, default=40, help="lattice size n: (n+1) x (n+1) vertices (default 40)")
+    p.add_argument("--theta-m", type=float, default=None,
+                   help="shape-space half range theta_m in rad (default: the largest box within the "
+                        "robot's joint limits)")
+    p.add_argument("--weight-rule", choices=("trapezoid", "tail"), default="trapezoid",
+                   help="arc weight: trapezoid line integral of V1 (default) or V1 at the tail vertex (the paper)")
+
+
+def settings_from_args(args: argparse.Namespace):
+    from ..reproduce import Settings
+
+    return Settings(fs=args.fs, ground=args.ground, drag_ratio=args.drag_ratio, links=args.links,
+                    modes=args.modes, grid=args.grid, theta_m=args.theta_m, weight_rule=args.weight_rule)
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "optimize", help="best gait for one post touching link i0 (lattice optimizer)",
+        description="Obstacle-aided gait optimization: V1 (forward row with link i0 held laterally) and "
+                    "V2 (free lateral row of link i0, oriented so that moves along it keep the body on the "
+                    "post) on an (n+1)^2 lattice; the maximum-weight path of the DAG of moves toward higher "
+                    "potential of V2. Displacement = line integral of V1 along the path / body length.")
+    p.add_argument("--i0", type=int, default=1, help="contact link, 1 = head (default 1)")
+    p.add_argument("--side", choices=("left", "right"), default="left", help="side of the post (default left)")
+    p.add_argument("--algorithm", choices=("fast", "paper"), default="fast",
+                   help="fast: one pass in topological order, O(n^2 log n); paper: longest path from every "
+                        "vertex, O(n^4)")
+    add_model_args(p)
+    p.add_argument("--plot", metavar="DIR", help="write the field and path figures into DIR")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import sys
+    from pathlib import Path
+
+    from ..balance import BalanceError
+    from ..contact import ContactError, max_joint_angle
+    from ..lattice import LatticeError
+    from ..reproduce import Study, robot_joint_limits
+
+    try:
+        study = Study(settings_from_args(args))
+        study.lattice  # validates grid and theta_m before any solve  # noqa: B018
+        post = study.post(args.i0, args.side, algorithm=args.algorithm)
+    except (ContactError, LatticeError, BalanceError, ValueError) as e:
+        print(f"oal optimize: {e}", file=sys.stderr)
+        return 2
+    path = post.optimum.path
+    info = {
+        "i0": args.i0, "side": args.side, "algorithm": args.algorithm,
+        "max_displacement_bl": post.displacement_bl,
+        "path": path.shapes.tolist(),
+        "start": path.start.tolist(), "end": path.end.tolist(),
+        "v2_nonconservative_residual": post.optimum.v2_residual,
+        "arcs_against_v2_fraction": post.optimum.arc_disagreement,
+        "seconds": path.seconds,
+        "path_line_integral_m": path.value,
+        "max_joint_angle_rad": max_joint_angle(study.model.basis, path.shapes),
+        "joint_limit_rad": float(robot_joint_limits(study.model.chain.n_joints).min()),
+        "parameters": study.parameters(),
+    }
+    if args.plot:
+        from ..opt_plots import plot_post
+
+        out = Path(args.plot)
+        out.mkdir(parents=True, exist_ok=True)
+        info["plots"] = [str(plot_post(post, out / f"post_i0{args.i0}_{args.side}.png"))]
+    if args.json:
+        print(json.dumps(info, indent=2))
+    else:
+        print(f"i0 = {args.i0}, {args.side} post, {args.algorithm} algorithm, grid {args.grid}, "
+              f"theta_m {study.theta_m:.3f} rad, {args.ground} ground")
+        print(f"best displacement {post.displacement_bl:.4f} BL over {len(path.vertices)} vertices, "
+              f"from {path.start.round(3).tolist()} to {path.end.round(3).tolist()}")
+        print(f"V2 non-conservative residual {post.optimum.v2_residual:.3f}; path search {path.seconds * 1e3:.1f} ms")
+        for p in info.get("plots", []):
+            print(f"plot: {p}")
+    return 0

@@ -1,0 +1,68 @@
+"""`oal reproduce`: the paper's obstacle-aided-locomotion claims side by side with this model."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from .optimize import add_model_args, settings_from_args
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "reproduce", help="the paper's claims (OAL displacement, templates, f_s, dense posts) vs this model",
+        description="Recompute the paper's claims with this project's model and print them side by side: "
+                    "best single-post displacement for i0 = 1, 2, 3, the effective-path ellipse fit, the f_s "
+                    "with the largest curl norm, and the dense-post optimum of the ellipse family. Every "
+                    "entry says whether it holds within a stated tolerance; model parameters are stated.")
+    add_model_args(p)
+    p.add_argument("--plot", metavar="DIR", help="also write every figure (fields, paths, templates, dense) into DIR")
+    p.add_argument("--json", action="store_true",
+                   help="machine-readable: a JSON list of {id, claim, paper, ours, holds, tolerance, detail, "
+                        "parameters}")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import sys
+    from pathlib import Path
+
+    from ..balance import BalanceError
+    from ..contact import ContactError
+    from ..lattice import LatticeError
+    from ..reproduce import Study, claims
+
+    try:
+        study = Study(settings_from_args(args))
+        rows = claims(study)
+    except (ContactError, LatticeError, BalanceError, ValueError) as e:
+        print(f"oal reproduce: {e}", file=sys.stderr)
+        return 2
+    params = study.parameters()
+    if args.plot:
+        from .. import opt_plots
+
+        d = Path(args.plot)
+        d.mkdir(parents=True, exist_ok=True)
+        posts = [study.post(i0, "left") for i0 in (1, 2, 3)]
+        opt_plots.plot_post(posts[0], d / "fields_i0_1_left.png")
+        opt_plots.plot_paths(posts, d / "optimal_paths_i0_123.png")
+        for i0 in (1, 2, 3):
+            eff = study.effective(i0)
+            opt_plots.plot_effective([("left", eff["left"], "tab:red"), ("right", eff["right"], "tab:blue")],
+                                     study.template_fit(i0), study.theta_m,
+                                     f"effective paths, i0 = {i0}", d / f"effective_i0{i0}.png")
+        phis, disp = study.dense_sweep()
+        opt_plots.plot_dense(study.dense(), phis, disp, study.theta_m, d / "dense_posts.png")
+    if args.json:
+        print(json.dumps([dict(r, parameters=params) for r in rows], indent=2))
+    else:
+        print(f"model: {params['chain']}, {params['modes']} f_s = {params['fs']}, {params['ground']} ground "
+              f"(ratio {params['drag_ratio']}), theta_m = {params['theta_m_rad']:.3f} rad "
+              f"({params['theta_m_source']}), lattice n = {params['grid_n']}; nothing tuned to the paper")
+        for r in rows:
+            mark = "holds " if r["holds"] else "FAILS "
+            print(f"{mark} {r['id']}: paper {r['paper']}, ours {r['ours']} ({r['tolerance']})")
+        if args.plot:
+            print(f"figures in {args.plot}")
+    return 0
