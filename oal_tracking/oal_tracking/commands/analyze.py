@@ -1,0 +1,63 @@
+"""`oal analyze`: metrics of trial bags (displacement, speed, contacts, tau/T, attack angle, p_d) and a report."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "analyze", help="analyse trial bags: displacement/speed (BL), contacts, tau/T, attack angle, p_d",
+        description="Analyse rosbag2 trial bags recorded by trial_recorder. Per bag: displacement per "
+                    "cycle (BL), speed (BL/s), cycles, trajectory and heading; with an arena (--arena, "
+                    "else the layout stored in the bag's trial.yaml): post contacts, tau/T, attack angles, "
+                    "beneficial/detrimental/neutral contacts. Across bags: p_detrimental and mean/std/n "
+                    "tables per gait and vs gait parameter. Writes a markdown report with plots.")
+    p.add_argument("bags", nargs="+", metavar="BAG", help="bag directories (with metadata.yaml)")
+    p.add_argument("--arena", metavar="FILE", help="arena file or name (default: the one in each bag's sidecar)")
+    p.add_argument("--robot", metavar="FILE", help="robot description (default: config/robot.yaml)")
+    p.add_argument("--report", metavar="DIR",
+                   help="write report.md and plots into DIR (new or empty; default: ./oal_report_<UTC time>)")
+    p.add_argument("--no-report", action="store_true", help="compute the metrics only")
+    p.add_argument("--json", action="store_true", help="print the full result as JSON")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import time
+
+    from oal_gait.robot import RobotConfigError
+
+    from ..analysis import AnalysisError, analyze
+    from ..analysis_plots import ReportError, write_report
+    from ..bagio import BagError
+    from ..trial import SidecarError
+
+    try:
+        result, kept = analyze(args.bags, arena_file=args.arena, robot_file=args.robot)
+        if not args.no_report:
+            report_dir = args.report or time.strftime("oal_report_%Y%m%d_%H%M%S", time.gmtime())
+            result["report"] = str(write_report(report_dir, result, kept))
+    except (BagError, AnalysisError, ReportError, SidecarError, RobotConfigError) as exc:
+        print(f"oal analyze: error: {exc}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    for r in result["bags"]:
+        cf = "-" if r["contact_fraction"] is None else f"{r['contact_fraction']:.3f}"
+        print(f"{r['bag']}: {r['gait']}, {r['cycles']} cycles, {r['displacement_per_cycle_bl']:+.3f} BL/cycle, "
+              f"{r['speed_bl_per_s']:+.4f} BL/s, tau/T {cf}, {len(r['contacts'])} contacts")
+        for w in r["warnings"]:
+            print(f"  warning: {w}")
+    pd = result["p_detrimental"]
+    print(f"p_detrimental: {'-' if pd is None else f'{pd:.3f}'}")
+    for g, s in result["summary"]["by_gait"].items():
+        d = s["displacement_per_cycle_bl"]
+        std = "" if d["std"] is None else f" +- {d['std']:.3f}"
+        print(f"gait {g}: {d['mean']:.3f}{std} BL/cycle (n={d['n']})")
+    if "report" in result:
+        print(f"report: {result['report']}")
+    return 0
