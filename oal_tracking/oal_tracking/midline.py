@@ -18,7 +18,7 @@ in the x-y plane.
 - Curve: a cubic interpolating spline x(s), y(s) through the valid markers at their nominal
   arc lengths.
 - Joint angles: links are cut at the yaw joints' arc positions; a link's direction is the
-  chord of the curve between its cuts (pointing to the head) and joint k's angle is
+  curve's tangent (pointing to the head) at the link's middle and joint k's angle is
   link k+1's direction minus link k's (the convention of ``oal_gait.chain``: CCW positive).
 """
 
@@ -251,7 +251,7 @@ class MidlineCurve:
 
 
 def fit_curve(positions: np.ndarray, s_m: np.ndarray, valid: np.ndarray | None = None) -> MidlineCurve:
-    """Interpolating cubic spline (natural ends) x(s), y(s); linear/quadratic with 2-3 markers."""
+    """Interpolating cubic spline (not-a-knot ends) x(s), y(s); linear/quadratic with 2-3 markers."""
     p = np.asarray(positions, dtype=float)
     ok = _valid(p, valid)
     s = np.asarray(s_m, dtype=float)
@@ -262,22 +262,22 @@ def fit_curve(positions: np.ndarray, s_m: np.ndarray, valid: np.ndarray | None =
     xs, ys = s[ok], p[ok, :2]
     spline: Any
     if xs.size >= 4:
-        spline = CubicSpline(xs, ys, bc_type="natural", axis=0)
+        spline = CubicSpline(xs, ys, bc_type="not-a-knot", axis=0)
     else:
         spline = make_interp_spline(xs, ys, k=xs.size - 1, axis=0)
     return MidlineCurve(spline, float(xs[0]), float(xs[-1]))
 
 
 def joint_angles_from_curve(curve: MidlineCurve, joint_s_m: np.ndarray, body_length_m: float) -> np.ndarray:
-    """Estimated yaw joint angles (rad), head to tail, from the curve's link chords.
+    """Estimated yaw joint angles (rad), head to tail, from the curve's tangent.
 
-    Links are cut at 0, the joints' arc positions and the body length; the curve is
-    evaluated (extrapolated by the end polynomials outside the markers) at the cuts.
+    Links are cut at 0, the joints' arc positions and the body length; a link's direction
+    is the curve's tangent (toward the head) at the link's middle, and joint k's angle is
+    link k+1's direction minus link k's. Exact for constant curvature between link middles;
+    the end joints are the least observable (one marker on each short end link).
     """
     cuts = np.concatenate([[0.0], np.asarray(joint_s_m, dtype=float), [float(body_length_m)]])
     if np.any(np.diff(cuts) <= 0):
         raise MidlineError(f"joint arc positions must increase within (0, {body_length_m}), got {joint_s_m}")
-    pts = curve(cuts)
-    toward_head = pts[:-1] - pts[1:]
-    alpha = np.arctan2(toward_head[:, 1], toward_head[:, 0])
-    return np.asarray((np.diff(alpha) + np.pi) % (2 * np.pi) - np.pi)
+    alpha = np.unwrap(curve.tangent_angle(0.5 * (cuts[:-1] + cuts[1:])))
+    return np.asarray(np.diff(alpha))
