@@ -215,6 +215,16 @@ def claims(study: Study) -> list[dict[str, Any]]:
     out.append(_claim("left_right_mirror", "a right-hand post is the mirror image of a left-hand one",
                       "symmetric", {"left": round(ours_disp[1], 6), "right": round(right, 6)},
                       abs(right - ours_disp[1]) <= 1e-9 * max(1.0, abs(right)), "equal to 1e-9"))
+    from .contact import contact_consistency
+
+    cons = {i0: contact_consistency(study.model, i0, "left", study.theta_m, samples=300, seed=i0) for i0 in (1, 2, 3)}
+    out.append(_claim("contact_force_compressive_iff_pressing",
+                      "the frictionless post pushes (compressive force) exactly when the free motion presses into it",
+                      "assumed (Sec. Inequality Constraints)",
+                      {str(k): round(c.fraction, 4) for k, c in cons.items()},
+                      all(c.fraction == 1.0 for c in cons.values()), "every sampled (w, w_dot)",
+                      f"direct balance solves at {cons[1].samples} random (w, w_dot) per i0, {study.settings.ground} "
+                      "ground; for viscous drag it holds by construction"))
     counts = {i0: study.effective(i0)["left"].count for i0 in (1, 2, 3)}
     out.append(_claim("effective_paths_decrease",
                       "the number of effective paths (> 0.1 BL) decreases from head to mid-body; none for i0 = 3",
