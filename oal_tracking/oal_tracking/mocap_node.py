@@ -23,6 +23,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -121,10 +122,17 @@ class MocapBridge(Node):
                 time.sleep(0.5)
                 continue
             for rf in frames:
+                if self._stop.is_set() or not self.context.ok():
+                    return  # shutting down: the context is gone, publishing would fail
                 if rf.restarted:
                     self.extractor.reset()
                     self.get_logger().warning(f"NatNet server restart detected at frame {rf.frame.frame_number}")
-                self._publish(rf)
+                try:
+                    self._publish(rf)
+                except RCLError:
+                    if not self.context.ok():
+                        return
+                    raise
 
     def _publish(self, rf) -> None:  # type: ignore[no-untyped-def]
         res = self.extractor.extract(rf.frame)

@@ -227,7 +227,7 @@ class SentFrame:
     stream_order: np.ndarray  # (N,) slot streamed at each marker-set position (swaps)
     mid_exposure_ticks: int
     transmit_ticks: int
-    transmit_wall_ns: int  # time.time_ns() just before sendto
+    transmit_wall_ns: int  # wall clock (time.time_ns) at the transmit ticks
     epoch: int  # 0 before a restart, 1 after the first, ...
 
 
@@ -427,17 +427,16 @@ class NatNetServer:
             a, b = f.swap[index]
             order[[a, b]] = order[[b, a]]
         drop = index in f.drop_frames or (f.drop_probability > 0 and self._rng.random() < f.drop_probability)
-        tx = self.ticks()
-        mid = tx - int(cfg.exposure_latency_s * cfg.clock_frequency)
         with self._lock:
             epoch = self._epoch
             clients = list(self.clients)
-        wall = self.wall_ns()
+        # The transmit ticks and the wall clock are read together, so the log's wall time is
+        # the transmit time stamped in the frame (encoding then counts as transit delay).
+        tx, wall = self.ticks(), self.wall_ns()
+        mid = tx - int(cfg.exposure_latency_s * cfg.clock_frequency)
         if not drop:
             frame = self._frame(number, pos, valid, order, mid, tx, t)
-            data = nn.encode_frame(frame, self.version)
-            wall = self.wall_ns()
-            self._send(data, clients)
+            self._send(nn.encode_frame(frame, self.version), clients)
         if cfg.keep_log:
             self.log.append(SentFrame(index, number, not drop, pos, valid, order, mid, tx, wall, epoch))
 

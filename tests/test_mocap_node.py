@@ -1,0 +1,162 @@
+"""The installed mocap_bridge executable against the simulator over loopback UDP (--params-file)."""
+
+from __future__ import annotations
+
+import math
+import signal
+import time
+
+import numpy as np
+import pytest
+
+from oal_tracking.midline_cloud import unpack_midline
+from oal_tracking.natnet_sim import (
+    Faults,
+    NatNetServer,
+    ScriptedSerpenoid,
+    ServerConfig,
+    free_udp_port,
+    multicast_loopback_works,
+)
+from support.ros import installed_executable, running, spin_until, workspace_env
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+
+@pytest.fixture
+def ros():
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node("mocap_test_listener", context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    try:
+        yield node, ex
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+
+
+def _params_file(tmp_path, **params) -> str:
+    lines = ["mocap_bridge:", "  ros__parameters:"]
+    for k, v in params.items():
+        lines.append(f"    {k}: {str(v).lower() if isinstance(v, bool) else repr(v) if isinstance(v, str) else v}")
+    path = tmp_path / "mocap.yaml"
+    path.write_text("\n".join(lines) + "\n")
+    return str(path)
+
+
+def _run_bridge(ros, tmp_path, cfg: ServerConfig, want: int = 200, timeout: float = 25.0):
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import PointCloud2
+
+    node, ex = ros
+    clouds, poses, diags = [], [], []
+    qos = QoSProfile(depth=500, reliability=ReliabilityPolicy.RELIABLE)
+    node.create_subscription(PointCloud2, "mocap/midline", lambda m: clouds.append((m, time.time_ns())), qos)
+    node.create_subscription(PoseStamped, "mocap/body_pose", poses.append, qos)
+    node.create_subscription(DiagnosticArray, "diagnostics", diags.append, 50)
+    server = NatNetServer(cfg, ScriptedSerpenoid()).start()
+    params = dict(command_port=server.command_port, multicast=cfg.multicast, data_port=cfg.data_port,
+                  diagnostics_period_s=0.2)
+    exe = installed_executable("oal_tracking", "mocap_bridge")
+    try:
+        with running([str(exe), "--ros-args", "--params-file", _params_file(tmp_path, **params)],
+                     env=workspace_env()) as proc:
+            ok = spin_until(ex, lambda: len(clouds) >= want, timeout)
+            assert ok, f"only {len(clouds)} clouds within {timeout} s"
+            server.stop()
+            n = len(clouds)
+            spin_until(ex, lambda: any(_diag(d)["frames_published"] == str(n) for d in diags), 3.0)
+            proc.send_signal(signal.SIGINT)
+            out, _ = proc.communicate(timeout=10)
+            assert proc.returncode == 0, out
+            assert "Traceback" not in out, out
+    finally:
+        server.stop()
+    return server, clouds, poses, diags
+
+
+def _diag(arr) -> dict[str, str]:
+    st = [s for s in arr.status if s.name == "mocap_bridge: natnet"]
+    return {kv.key: kv.value for kv in st[0].values} if st else {}
+
+
+def _check_against_sent(server, clouds, poses):
+    by_number = {s.frame_number: s for s in server.log}
+    numbers, errors = [], []
+    for msg, recv_ns in clouds:
+        assert msg.header.frame_id == "world" and msg.width == 8 and msg.point_step == 28 and not msg.is_dense
+        m = unpack_midline(msg)
+        sent = by_number[m.frame_number]
+        assert sent.sent
+        assert np.array_equal(m.valid, sent.valid)
+        np.testing.assert_allclose(m.positions[m.valid], sent.positions[sent.valid], atol=2e-6)
+        assert np.all(np.isnan(m.positions[~m.valid]))
+        assert np.all(m.marker_id[m.valid] == (1 << 16) + 1 + np.flatnonzero(m.valid))
+        # Stamp = mid-exposure on the ROS clock (true value: the send minus Motive's 4 ms latency),
+        # estimated by a running minimum of one-way delays: never before the truth, never after receipt.
+        stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+        true_mid = sent.transmit_wall_ns - 4_000_000
+        assert true_mid - 1_000_000 <= stamp <= recv_ns
+        errors.append(stamp - true_mid)
+        numbers.append(m.frame_number)
+    assert np.median(errors) < 50e6
+    assert numbers == sorted(numbers) and len(set(numbers)) == len(numbers)
+    # No frame lost between the first and the last published, except those the server dropped.
+    expected = [s.frame_number for s in server.log if s.sent and numbers[0] <= s.frame_number <= numbers[-1]]
+    assert numbers == expected
+    assert len(poses) >= len(clouds) - 5
+    p = poses[-1]
+    sent = by_number[numbers[-1]]
+    np.testing.assert_allclose([p.pose.position.x, p.pose.position.y, p.pose.position.z],
+                               np.nanmean(sent.positions[sent.valid], axis=0), atol=1e-5)
+    yaw = 2 * math.atan2(p.pose.orientation.z, p.pose.orientation.w)
+    assert math.cos(yaw) > 0.9  # the scripted body faces +x
+    return numbers
+
+
+def test_installed_bridge_with_params_file_faults_and_diagnostics(ros, tmp_path):
+    faults = Faults(drop_probability=0.03, occlude_probability=0.01, seed=5)
+    cfg = ServerConfig(version="4.1", rate_hz=240, faults=faults)
+    server, clouds, poses, diags = _run_bridge(ros, tmp_path, cfg, want=300)
+    numbers = _check_against_sent(server, clouds, poses)
+    dropped_between = sum(1 for s in server.log if not s.sent and numbers[0] < s.frame_number < numbers[-1])
+    assert dropped_between > 0
+    d = _diag(diags[-1])
+    assert d["connected"] == "true" and d["server"] == "Motive NatNet 4.1"
+    assert int(d["dropped"]) >= dropped_between
+    assert int(d["frames_published"]) == len(clouds) and int(d["malformed"]) == 0
+    assert any(int(_diag(a).get("occluded_marker_frames_total", "0")) > 0 for a in diags)
+    assert float(d["latency_motive_ms"]) == pytest.approx(4.0, abs=0.01)
+
+
+@pytest.mark.parametrize("version", ["3.0", "3.1", "4.0"])
+def test_installed_bridge_every_version(ros, tmp_path, version):
+    server, clouds, poses, diags = _run_bridge(ros, tmp_path, ServerConfig(version=version, rate_hz=240), want=120)
+    _check_against_sent(server, clouds, poses)
+
+
+def test_installed_bridge_multicast(ros, tmp_path):
+    ok, why = multicast_loopback_works()
+    if not ok:
+        pytest.fail(f"multicast on loopback does not work here: {why}")
+    cfg = ServerConfig(version="4.1", rate_hz=240, multicast=True, data_port=free_udp_port())
+    server, clouds, poses, diags = _run_bridge(ros, tmp_path, cfg, want=120)
+    _check_against_sent(server, clouds, poses)
+
+
+def test_bad_parameter_is_refused_with_a_reason(tmp_path):
+    exe = installed_executable("oal_tracking", "mocap_bridge")
+    import subprocess
+
+    out = subprocess.run([str(exe), "--ros-args", "--params-file", _params_file(tmp_path, order="sideways")],
+                         env=workspace_env(), capture_output=True, text=True, timeout=30)
+    assert out.returncode == 2
+    assert "order must be head_to_tail or tail_to_head" in out.stderr + out.stdout
