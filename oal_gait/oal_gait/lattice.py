@@ -237,11 +237,12 @@ def topological_order(dag: Dag) -> np.ndarray:
     return np.argsort(dag.potential.ravel(), kind="stable")
 
 
-def _adjacency(n: int, src: np.ndarray, dst: np.ndarray, w: np.ndarray) -> list[list[tuple[int, float]]]:
-    adj: list[list[tuple[int, float]]] = [[] for _ in range(n)]
-    for s, d, x in zip(src.tolist(), dst.tolist(), w.tolist(), strict=True):
-        adj[s].append((d, x))
-    return adj
+def _csr(n: int, src: np.ndarray, dst: np.ndarray, w: np.ndarray) -> tuple[list[int], list[int], list[float]]:
+    """Compressed adjacency: the arcs of vertex v are dst[ptr[v]:ptr[v+1]] (numpy-built, no per-arc objects)."""
+    order = np.argsort(src, kind="stable")
+    ptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(src, minlength=n), out=ptr[1:])
+    return ptr.tolist(), dst[order].tolist(), w[order].tolist()
 
 
 def _walk(pred: list[int], end: int) -> list[int]:
@@ -261,13 +262,14 @@ def longest_path_fast(dag: Dag) -> PathResult:
     t0 = time.perf_counter()
     n = dag.n_vertices
     order = topological_order(dag).tolist()
-    incoming = _adjacency(n, dag.heads, dag.tails, dag.weights)  # incoming[v] = [(u, w)]
+    ptr, src, wts = _csr(n, dag.heads, dag.tails, dag.weights)  # arcs into v: src[ptr[v]:ptr[v+1]]
     best = [0.0] * n  # best weight of a path ending at v (the empty path at v is allowed)
     pred = [-1] * n
     for v in order:
         bv, pv = 0.0, -1
-        for u, w in incoming[v]:
-            c = best[u] + w
+        for k in range(ptr[v], ptr[v + 1]):
+            u = src[k]
+            c = best[u] + wts[k]
             if c > bv:
                 bv, pv = c, u
         best[v] = bv
@@ -286,13 +288,14 @@ def best_from_each_start(dag: Dag) -> tuple[np.ndarray, np.ndarray]:
     """
     n = dag.n_vertices
     order = topological_order(dag).tolist()
-    outgoing = _adjacency(n, dag.tails, dag.heads, dag.weights)
+    ptr, dst, wts = _csr(n, dag.tails, dag.heads, dag.weights)
     best = [0.0] * n
     succ = [-1] * n
     for u in reversed(order):
         bu, su = 0.0, -1
-        for v, w in outgoing[u]:
-            c = best[v] + w
+        for k in range(ptr[u], ptr[u + 1]):
+            v = dst[k]
+            c = best[v] + wts[k]
             if c > bu:
                 bu, su = c, v
         best[u] = bu
@@ -308,9 +311,10 @@ def path_from(succ: np.ndarray, start: int) -> np.ndarray:
     return np.asarray(path, dtype=np.int64)
 
 
-def _single_source(n: int, order: list[int], pos: list[int], outgoing: list[list[tuple[int, float]]],
+def _single_source(n: int, order: list[int], pos: list[int], csr: tuple[list[int], list[int], list[float]],
                    s: int) -> tuple[list[float], list[int]]:
     """Sedgewick's acyclic longest path from source s (relax every vertex in topological order)."""
+    ptr, dst, wts = csr
     neg = -math.inf
     dist = [neg] * n
     pred = [-1] * n
@@ -320,8 +324,9 @@ def _single_source(n: int, order: list[int], pos: list[int], outgoing: list[list
         du = dist[u]
         if du == neg:
             continue
-        for v, w in outgoing[u]:
-            c = du + w
+        for k in range(ptr[u], ptr[u + 1]):
+            v = dst[k]
+            c = du + wts[k]
             if c > dist[v]:
                 dist[v] = c
                 pred[v] = u
@@ -340,15 +345,15 @@ def longest_path_paper(dag: Dag, sources: np.ndarray | None = None) -> PathResul
     pos = [0] * n
     for k, v in enumerate(order):
         pos[v] = k
-    outgoing = _adjacency(n, dag.tails, dag.heads, dag.weights)
+    csr = _csr(n, dag.tails, dag.heads, dag.weights)
     best_val, best_src, best_end = 0.0, 0, 0
     src_list = range(n) if sources is None else [int(s) for s in np.asarray(sources).ravel()]
     for s in src_list:
-        dist, _ = _single_source(n, order, pos, outgoing, s)
+        dist, _ = _single_source(n, order, pos, csr, s)
         e = max(range(n), key=dist.__getitem__)
         if dist[e] > best_val:
             best_val, best_src, best_end = dist[e], s, e
-    _, pred = _single_source(n, order, pos, outgoing, best_src)
+    _, pred = _single_source(n, order, pos, csr, best_src)
     path = _walk(pred, best_end) if best_val > 0 else [best_src]
     seconds = time.perf_counter() - t0
     return _result(dag, path, best_val, seconds)
