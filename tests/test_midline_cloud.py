@@ -8,6 +8,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+
 from oal_tracking.midline_cloud import (
     FIELDS,
     POINT_STEP,
