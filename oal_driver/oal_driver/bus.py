@@ -79,9 +79,16 @@ class ServoJoint:
     limit_rad: float
 
     def goal_ticks(self, angle_rad: float) -> tuple[int, bool]:
-        """Goal in ticks for a joint angle, clamped to +-limit_rad; (ticks, clamped?)."""
+        """Goal in ticks for a joint angle, clamped to +-limit_rad; (ticks, clamped?).
+
+        Rounded to the nearest tick, but never past the limit: a goal that rounds beyond
+        it takes the last tick inside (the servo's own angle limits, 6 and 8, are set to
+        those ticks, so the servo never has to clamp a goal itself).
+        """
         clamped = min(self.limit_rad, max(-self.limit_rad, angle_rad))
-        return rad_to_ticks(clamped, self.direction, self.offset_ticks), clamped != angle_rad
+        lo, hi = self.angle_limit_ticks()
+        ticks = min(hi, max(lo, rad_to_ticks(clamped, self.direction, self.offset_ticks)))
+        return ticks, clamped != angle_rad
 
     def straight(self) -> int:
         return straight_ticks(self.offset_ticks)
@@ -192,13 +199,15 @@ class Ax12Bus:
 
     def _call(self, fn: Callable[..., T], *args: Any) -> T:
         """Run one SDK call; pyserial/OS errors mean the port is gone."""
+        import termios
+
         import serial
 
         if self._port is None:
             raise PortLostError(f"serial port {self.port_name!r} is not open")
         try:
             return fn(self._port, *args)
-        except (serial.SerialException, OSError, TypeError) as exc:
+        except (serial.SerialException, OSError, termios.error, TypeError) as exc:
             # TypeError: pyserial returns None from read() on a closed fd inside the SDK
             self._port.is_using = False
             raise PortLostError(f"serial port {self.port_name!r} lost: {exc}") from None

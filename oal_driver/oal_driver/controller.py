@@ -71,6 +71,7 @@ class Controller:
         self.goal_rad = {name: 0.0 for name in self.yaw}
         self.goal_ticks = {j.servo_id: j.straight() for j in self.joints}
         self.last_command: float | None = None
+        self.torque_requested = False
         self.holding = False
         self.cycles = 0
         self.rejected = 0
@@ -93,6 +94,7 @@ class Controller:
         self.bus.check_servos()
         self.bus.configure(startup_speed_rad_s)
         self.bus.sync_write_goals(self.goal_ticks)
+        self.torque_requested = True  # from here on, exit paths must turn torque off
         failed = self.bus.set_torque(True)
         if failed:
             names = ", ".join(f"{self.bus.by_id[i].name} (id {i})" for i in failed)

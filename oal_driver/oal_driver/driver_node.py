@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 import signal
 import sys
+import time
 from dataclasses import dataclass
 from types import FrameType
 
@@ -71,6 +72,7 @@ class Ax12DriverNode(Node):
         self.done: Future = Future()
         self.started = False
         self.port_lost = False
+        self._last_warning = ("", 0.0)
         self.pub_states = self.create_publisher(JointState, "joint_states", 10)
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
 
@@ -182,10 +184,16 @@ class Ax12DriverNode(Node):
 
     def _on_command(self, msg: JointState) -> None:
         result = self.ctrl.command(list(msg.name), list(msg.position))
-        if not result.accepted:
-            self.get_logger().warning(f"joint_commands {result.message}", throttle_duration_sec=1.0)
-        elif result.clamped:
-            self.get_logger().warning(f"joint_commands {result.message}", throttle_duration_sec=1.0)
+        if result.message:
+            self._warn_once_a_second(f"joint_commands {result.message}")
+
+    def _warn_once_a_second(self, text: str) -> None:
+        """A new problem is logged at once; the same one again at most once a second."""
+        now = time.monotonic()
+        kind = text.split(":")[0] + text.split(";")[0]
+        if kind != self._last_warning[0] or now - self._last_warning[1] >= 1.0:
+            self.get_logger().warning(text)
+            self._last_warning = (kind, now)
 
     def _on_cycle(self) -> None:
         if self.done.done():
@@ -253,7 +261,9 @@ class Ax12DriverNode(Node):
         if not self.started:
             return
         log = self.get_logger()
-        if self.params.torque_off_on_exit and not self.port_lost:
+        if not self.ctrl.torque_requested:
+            log.info("start-up did not get as far as torque on: servos left untouched")
+        elif self.params.torque_off_on_exit and not self.port_lost:
             try:
                 self.bus.torque_off_all()
                 log.info("torque off on every servo (broadcast write)")

@@ -20,12 +20,15 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Run the ax12_driver ROS 2 node: joint_commands in, one SYNC_WRITE of all "
                                    "11 goals per cycle, joint_states and diagnostics out.",
                        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("ros_args", nargs=argparse.REMAINDER, help="--ros-args ... passed to the node")
+    p.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=None, metavar="ARG",
+                   help="everything after it goes to ROS (-p name:=value, --params-file FILE, -r ...)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from ..driver_node import main
 
-    ros_args = list(args.ros_args)
-    return main(["ax12_driver", *ros_args])
+    argv = ["ax12_driver"]
+    if args.ros_args is not None:
+        argv += ["--ros-args", *args.ros_args]
+    return main(argv)
