@@ -40,6 +40,10 @@ the forward row is free, so the forward displacement over a gait is exactly the 
 integral of that row (no Lie-bracket term: the other two rows vanish) and its height
 function is the curl of the row.
 
+Dry friction and the lattice: the Coulomb balance is odd and positively homogeneous in the
+shape velocity (up to its regularisation eps), so on a lattice arc (w_dot = +-e1 or +-e2) the
+columns of the connection are the body velocity itself, not a linearisation, along every arc.
+
 Displacement in body lengths: the line integral of V1 along a path is the first-order
 forward displacement of the link-i0 frame (the constrained frame); divided by the body
 length of the chain. For the dense case, the forward displacement of the com-mean frame

@@ -18,14 +18,18 @@ Model defaults (all stated in the output):
 - effective path: best path from a start vertex with displacement > 0.1 BL (the paper);
 - dense posts: the ellipse family with amplitude theta_m (it then fills the same box),
   theta = pi/4, phi in [0, pi/2] in 10 steps, each run in its forward direction;
-- f_s study: Frobenius norm (area integral) of the curl of all three rows of the free
-  connection in the com-mean frame over the same box, f_s = 0.2 .. 1.5 step 0.1, 21 x 21 grid.
+- f_s study: the engine's :mod:`oal_gait.fs_study` with its defaults (forward-row curl
+  Frobenius norm in the com-mean frame over the joint-limit square, and the parallel-walls
+  forward integral of a travelling wave), f_s = 0.2 .. 1.5 step 0.1;
+- theta_m sensitivity: the best displacements at theta_m = 0.5, 0.75, 1.0 rad (n = 20) are reported
+  beside each displacement claim (never used to choose theta_m), as is the value with the
+  paper's tail-vertex arc weights.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -44,6 +48,9 @@ from .contact import (
 from .gaitpaths import ellipse, phases
 from .lattice import lattice_axis
 from .templates import EffectivePaths, EllipseFit, effective_paths, fit_ellipse
+
+#: Lattice n of the theta_m sensitivity rows (coarser: they are context, not claims).
+SENSITIVITY_GRID = 20
 
 #: Acceptance bands of the claims (see module doc).
 TOLERANCES = {
@@ -69,7 +76,7 @@ class Settings:
     threshold_bl: float = 0.1
     dense_phis: int = 10
     fs_values: tuple[float, ...] = tuple(round(0.2 + 0.1 * k, 10) for k in range(14))
-    fs_grid: int = 21
+    sensitivity_theta_m: tuple[float, ...] = (0.5, 0.75, 1.0)
 
 
 def robot_joint_limits(n_joints: int) -> np.ndarray:
@@ -88,6 +95,7 @@ class Study:
     _fields: dict[int, PostFields] = field(default_factory=dict)
     _posts: dict[tuple[int, str], PostOptimum] = field(default_factory=dict)
     _model: Model | None = None
+    _fs: Any = None
     friction_eps: dict[int, float | None] = field(default_factory=dict)
 
     @property
@@ -150,19 +158,32 @@ class Study:
             disp.append(abs(d))  # the reverse direction gives -d: run the gait forward
         return phis, np.asarray(disp)
 
-    def fs_curl(self) -> tuple[np.ndarray, np.ndarray]:
-        """Frobenius norm of the free connection's curl (com-mean frame) vs f_s."""
-        from .height import frobenius, height_grid
+    def fs_sweep(self):
+        """The engine's f_s study (:func:`oal_gait.fs_study.sweep_fs`) with its own defaults."""
+        if self._fs is None:
+            from .fs_study import sweep_fs
 
-        s = self.settings
-        w = np.linspace(-self.theta_m, self.theta_m, s.fs_grid)
-        norms = []
-        for fs in s.fs_values:
-            m = Model.build(links=s.links, modes=s.modes, fs=fs, ground=s.ground, drag_ratio=s.drag_ratio,
-                            frame="com-mean")
-            h = height_grid(m, w, w)
-            norms.append(frobenius(np.linalg.norm(h.curl, axis=-1), w, w))
-        return np.asarray(s.fs_values), np.asarray(norms)
+            s = self.settings
+            self._fs = sweep_fs(s.fs_values, links=s.links, ground=s.ground, drag_ratio=s.drag_ratio)
+        return self._fs
+
+    def sensitivity(self) -> dict[float, dict[int, float]]:
+        """Best displacement (BL) per i0 at other theta_m, on a coarser lattice (reported, never
+        used to pick theta_m)."""
+        out = {}
+        for tm in self.settings.sensitivity_theta_m:
+            sub = Study(replace(self.settings, theta_m=tm, grid=SENSITIVITY_GRID, sensitivity_theta_m=()))
+            out[tm] = {i0: sub.post(i0, "left").displacement_bl for i0 in (1, 2, 3)}
+        return out
+
+    def tail_rule(self, i0: int) -> float:
+        """Best displacement (BL) with the paper's tail-vertex arc weights on the same fields."""
+        from .lattice import build_dag, longest_path_fast
+
+        post = self.post(i0, "left")
+        f = post.fields
+        dag = build_dag(f.w1, f.w2, f.v1, post.optimum.dag.potential, weight_rule="tail")
+        return longest_path_fast(dag).value / f.body_length
 
     def parameters(self) -> dict[str, Any]:
         s = self.settings
@@ -177,7 +198,8 @@ class Study:
             "effective_threshold_bl": s.threshold_bl,
             "dense": {"family": "ellipse", "amplitude_rad": self.theta_m, "theta_rad": math.pi / 4,
                       "phis": s.dense_phis},
-            "fs_study": {"fs_values": list(s.fs_values), "grid": s.fs_grid, "frame": "com-mean"},
+            "fs_study": "oal_gait.fs_study.sweep_fs defaults (see the fs claims' detail)",
+            "sensitivity_theta_m_rad": list(s.sensitivity_theta_m),
             "friction_eps_by_i0": {str(k): v for k, v in self.friction_eps.items()},
             "tolerances": TOLERANCES,
             "tuned_to_paper": False,
@@ -196,6 +218,7 @@ def claims(study: Study) -> list[dict[str, Any]]:
     rel = TOLERANCES["displacement_rel"]
     paper_disp = {1: 0.35, 2: 0.12, 3: 0.06}
     ours_disp = {}
+    sens = study.sensitivity()
     for i0, p in paper_disp.items():
         post = study.post(i0, "left")
         d = post.displacement_bl
@@ -206,7 +229,9 @@ def claims(study: Study) -> list[dict[str, Any]]:
             p, round(d, 4), abs(d - p) <= rel * p, f"within {rel:.0%} of the paper",
             f"path {len(post.optimum.path.vertices)} vertices from {np.round(post.optimum.path.start, 3).tolist()} "
             f"to {np.round(post.optimum.path.end, 3).tolist()}; V2 non-conservative residual "
-            f"{post.optimum.v2_residual:.3f}"))
+            f"{post.optimum.v2_residual:.3f}; with the paper's tail-vertex weights {study.tail_rule(i0):.4f} BL; "
+            f"sensitivity to theta_m (n = {SENSITIVITY_GRID}; reported, not used): "
+            + ", ".join(f"{tm:g} rad: {v[i0]:.4f}" for tm, v in sens.items())))
     dec = ours_disp[1] > ours_disp[2] > ours_disp[3]
     out.append(_claim("displacement_decreases_head_to_midbody",
                       "head contact beats mid-body contact: displacement decreases from i0 = 1 to 3",
@@ -245,13 +270,21 @@ def claims(study: Study) -> list[dict[str, Any]]:
         out.append(_claim("ellipse_orientation", "fitted ellipse oriented at ~pi/4 from the w1 axis",
                           round(math.pi / 4, 4), round(fit.orientation_rad, 4), d_or <= tol_o,
                           f"+-{tol_o:.3f} rad (axis angles mod pi)"))
-    fs, norms = study.fs_curl()
-    k = int(np.argmax(norms))
+    sweep = study.fs_sweep()
     tol_fs = TOLERANCES["fs_abs"]
+    table = ", ".join(f"{q.fs:.1f}:{q.curl_frobenius:.3f}" for q in sweep.points)
     out.append(_claim("fs_largest_curl", "the spatial frequency with the largest curl norm", 0.5,
-                      round(float(fs[k]), 3), abs(fs[k] - 0.5) <= tol_fs + 1e-9, f"+-{tol_fs}",
-                      "curl Frobenius norm per f_s: " + ", ".join(f"{a:.1f}:{b:.3f}" for a, b in zip(fs, norms,
-                                                                                                    strict=True))))
+                      round(float(sweep.peak_curl_fs), 3), abs(sweep.peak_curl_fs - 0.5) <= tol_fs + 1e-9,
+                      f"+-{tol_fs}", f"forward-row curl Frobenius norm per f_s: {table}; settings {sweep.settings}"))
+    walls = ", ".join(f"{q.fs:.1f}:{q.walls_forward_integral:.4f}" for q in sweep.points)
+    out.append(_claim("fs_walls_backward_peak",
+                      "between parallel walls the robot moves backward, fastest at f_s = 0.5",
+                      {"direction": "backward", "peak_fs": 0.5},
+                      {"direction": "backward" if sweep.peak_walls_value < 0 else "forward",
+                       "peak_fs": round(float(sweep.peak_walls_fs), 3), "peak_bl": round(sweep.peak_walls_value, 4)},
+                      sweep.peak_walls_value < 0 and abs(sweep.peak_walls_fs - 0.5) <= tol_fs + 1e-9,
+                      f"backward and peak within +-{tol_fs}",
+                      f"forward displacement (BL/cycle) per f_s: {walls}"))
     phis, disp = study.dense_sweep()
     j = int(np.argmax(disp))
     out.append(_claim("dense_optimum_travelling_wave",
