@@ -212,12 +212,44 @@ def _newton(ground: GroundModel, t: _Terms, xi: np.ndarray, free: list[int], sca
     return xi, res, iters
 
 
+def _continuation(ground: CoulombFriction, t: _Terms, xi0: np.ndarray, free: list[int], scale: np.ndarray,
+                  tol: float, max_iter: int) -> tuple[np.ndarray, np.ndarray, int]:
+    """Fallback for points where Newton stalls (an element nearly at rest makes the regularised
+    friction law very stiff): homotopy in eps, from 10% of the typical element speed down to
+    the model's eps by factors of 10, each stage started from the previous solution."""
+    speed = float(np.median(np.sqrt(np.mean(t.ht**2 + t.hn**2, axis=1))))
+    stages = []
+    e = ground.eps
+    while e < 0.1 * speed:
+        stages.append(e)
+        e *= 10.0
+    stages.append(e)
+    xi = _linear_solve(t, ground.coefficients, free)
+    iters = 0
+    res = np.full(xi.shape[0], np.inf)
+    for k, eps in enumerate(reversed(stages)):
+        final = k == len(stages) - 1
+        g = ground if final else CoulombFriction(ground.mu_t, ground.mu_n, eps)
+        xi, res, it = _newton(g, t, xi, free, scale, tol if final else 1e-8, max_iter)
+        iters += it
+    keep = ~(res <= tol)
+    if np.any(keep):  # keep the direct attempt where it was better
+        w0, _ = _wrench(ground, t, xi0, jacobian=False)
+        r0 = np.max(np.abs(w0[:, free] / scale[free]), axis=-1)
+        better = keep & (r0 < res)
+        xi[better], res[better] = xi0[better], r0[better]
+    return xi, res, iters
+
+
 def solve_body_velocity(chain: Chain, ground: GroundModel, r: np.ndarray, rdot: np.ndarray,
                         frame: str | FrameSpec = "com-mean", fixed: Iterable[str] | str = (), *,
-                        tol: float = 1e-12, max_iter: int = 60, strict: bool = True) -> BalanceSolution:
+                        tol: float = 1e-12, max_iter: int = 40, strict: bool = True,
+                        xi0: np.ndarray | None = None) -> BalanceSolution:
     """Body velocity xi (..., 3) of the frame, and reactions on the fixed components (..., k).
 
     r, rdot (..., L-1) broadcast together. See the module doc for the equations and signs.
+    ``xi0`` (broadcastable to (..., 3)) is an optional Newton start for the friction model
+    (e.g. the solution at a nearby shape); by default the viscous solution is used.
     """
     fixed_t = check_fixed(fixed)
     if not isinstance(ground, ViscousDrag | CoulombFriction):
@@ -235,7 +267,17 @@ def solve_body_velocity(chain: Chain, ground: GroundModel, r: np.ndarray, rdot: 
         w, _ = _wrench(ground, t, xi, jacobian=False)
         res = np.max(np.abs(w[:, free] / scale[free]), axis=-1) if free else np.zeros(n)
     elif free:
+        assert isinstance(ground, CoulombFriction)
+        if xi0 is not None:
+            start = np.broadcast_to(np.asarray(xi0, dtype=float), batch + (3,)).reshape(n, 3)
+            if not np.all(np.isfinite(start)):
+                raise ValueError("initial guess xi0 contains NaN or infinite values")
+            xi[:, free] = start[:, free]
         xi, res, iters = _newton(ground, t, xi, free, scale, tol, max_iter)
+        stalled = np.nonzero(~(res <= tol))[0]
+        if stalled.size:
+            xb, rb, it2 = _continuation(ground, t.take(stalled), xi[stalled], free, scale, tol, max_iter)
+            xi[stalled], res[stalled], iters = xb, rb, iters + it2
         w, _ = _wrench(ground, t, xi, jacobian=False)
     else:
         w, _ = _wrench(ground, t, xi, jacobian=False)

@@ -103,13 +103,19 @@ def _check_shape(w: np.ndarray, name: str = "shape w") -> np.ndarray:
     return w
 
 
-def connection(model: Model, w: np.ndarray, fixed: Iterable[str] | str = ()) -> ConnectionResult:
-    """Local connection at shapes w (..., 2), with the components in ``fixed`` held at zero."""
+def connection(model: Model, w: np.ndarray, fixed: Iterable[str] | str = (), *,
+               initial: np.ndarray | None = None) -> ConnectionResult:
+    """Local connection at shapes w (..., 2), with the components in ``fixed`` held at zero.
+
+    ``initial`` (broadcastable to (..., 3, 2)): optional Newton start for dry friction, e.g.
+    the connection at a nearby shape (the answer does not depend on it, only the speed).
+    """
     w = _check_shape(w)
     fixed_t = check_fixed(fixed)
     r = joint_angles(model.basis, w)[..., None, :]  # (..., 1, N)
     rdot = model.basis.T  # (2, N): the two unit shape velocities
-    sol = solve_body_velocity(model.chain, model.ground, r, rdot, model.frame, fixed_t)
+    xi0 = None if initial is None else np.swapaxes(np.asarray(initial, dtype=float), -1, -2)
+    sol = solve_body_velocity(model.chain, model.ground, r, rdot, model.frame, fixed_t, xi0=xi0)
     return ConnectionResult(np.swapaxes(sol.xi, -1, -2), np.swapaxes(sol.reaction, -1, -2), fixed_t)
 
 
