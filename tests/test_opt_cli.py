@@ -102,6 +102,8 @@ def test_committed_optimized_library_loads_and_is_current():
     names = [g.name for g in lib.gaits]
     assert names == ["head_contact_left_table", "head_contact_right_table", "head_contact_left_ellipse",
                      "head_contact_right_ellipse"]
+    every = gaitlib.load_gaits()  # all libraries together: names unique across files
+    assert set(names) <= set(every)
     robot = load_robot()
     for g in lib.gaits:
         assert g.source.kind == "optimizer"
