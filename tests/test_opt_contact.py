@@ -157,3 +157,34 @@ def test_bad_side_grid_theta_and_fields_are_rejected(viscous):
         contact.optimize_post(viscous, 1, "left", 4, 1.0, fields=replace(f, v1=bad_v1))
     with pytest.raises(contact.ContactError, match="do not match"):
         contact.optimize_post(viscous, 2, "left", 4, 1.0, fields=f)
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_dag_arcs_are_moves_that_press_on_the_post(side, coulomb):
+    # The sign convention, checked against physics: along an arc of the DAG (where the arc also
+    # agrees with V2 itself), the direct free solve moves link i0 into the post (+y for a left
+    # post, -y for a right one) and the held solve needs a compressive post force.
+    sign = 1.0 if side == "left" else -1.0
+    post = contact.optimize_post(coulomb, 1, side, 8, 1.0)
+    dag = post.optimum.dag
+    tails, heads = dag.shape_of(dag.tails), dag.shape_of(dag.heads)
+    step = heads - tails
+    n1 = dag.w2.size
+    ti, tj = np.divmod(dag.tails, n1)
+    along_v2 = np.sum(post.fields.v2[ti, tj] * step, axis=-1) > 0
+    assert along_v2.mean() > 0.9
+    m = coulomb.with_frame("link:1")
+    free = contact.body_velocity(m, tails[along_v2], step[along_v2])
+    held = contact.body_velocity(m, tails[along_v2], step[along_v2], fixed=("y",))
+    assert np.all(sign * free.xi[:, 1] > 0)
+    assert np.all(sign * held.reaction[:, 0] < 0)
+
+
+def test_friction_regularisation_fallback_model(coulomb, viscous):
+    m = contact.with_friction_eps(coulomb, 1e-3)
+    assert m.ground.eps == 1e-3 and coulomb.ground.eps != 1e-3
+    assert contact.with_friction_eps(viscous, 1e-3) is viscous
+    w = lattice.lattice_axis(4, 0.8)
+    fields, eps = contact.post_fields_robust(coulomb, 1, "left", w, w)
+    assert eps == coulomb.ground.eps  # converges at the default: no fallback used
+    assert contact.post_fields_robust(viscous, 1, "left", w, w)[1] is None

@@ -70,6 +70,7 @@ class Settings:
     drag_ratio: float = 1.0
     links: int | None = None  # None: the robot of config/robot.yaml
     modes: str = "serpenoid"
+    elements_per_link: int = 10
     grid: int = 40
     theta_m: float | None = None  # None: the joint-limit box
     weight_rule: str = "trapezoid"
@@ -103,7 +104,7 @@ class Study:
         if self._model is None:
             s = self.settings
             self._model = Model.build(links=s.links, modes=s.modes, fs=s.fs, ground=s.ground,
-                                      drag_ratio=s.drag_ratio)
+                                      drag_ratio=s.drag_ratio, elements_per_link=s.elements_per_link)
         return self._model
 
     @property
@@ -191,7 +192,8 @@ class Study:
             "chain": "robot (config/robot.yaml)" if s.links is None else f"{s.links} equal links, length 1",
             "n_links": self.model.chain.n_links,
             "body_length_m": self.model.chain.body_length,
-            "modes": s.modes, "fs": s.fs, "ground": s.ground, "drag_ratio": s.drag_ratio,
+            "modes": s.modes, "elements_per_link": s.elements_per_link, "fs": s.fs, "ground": s.ground,
+            "drag_ratio": s.drag_ratio,
             "theta_m_rad": self.theta_m,
             "theta_m_source": "given" if s.theta_m is not None else "largest box within the robot joint limits",
             "grid_n": s.grid, "weight_rule": s.weight_rule, "algorithm": "fast",

@@ -17,6 +17,7 @@ def add_model_args(p: argparse.ArgumentParser) -> None:
                    help="ground model: dry Coulomb friction (default, the paper's hard ground) or viscous drag")
     p.add_argument("--drag-ratio", type=float, default=1.0,
                    help="anisotropy mu_n/mu_t or c_n/c_t (default 1: isotropic)")
+    p.add_argument("--elements", type=int, default=10, help="RFT elements per link (default 10)")
     p.add_argument("--grid", type=int, default=40, help="lattice size n: (n+1) x (n+1) vertices (default 40)")
     p.add_argument("--theta-m", type=float, default=None,
                    help="shape-space half range theta_m in rad (default: the largest box within the "
@@ -29,7 +30,8 @@ def settings_from_args(args: argparse.Namespace):
     from ..reproduce import Settings
 
     return Settings(fs=args.fs, ground=args.ground, drag_ratio=args.drag_ratio, links=args.links,
-                    modes=args.modes, grid=args.grid, theta_m=args.theta_m, weight_rule=args.weight_rule)
+                    modes=args.modes, elements_per_link=args.elements, grid=args.grid, theta_m=args.theta_m,
+                    weight_rule=args.weight_rule)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
