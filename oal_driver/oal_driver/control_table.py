@@ -73,6 +73,7 @@ TABLE_SIZE = 50
 BY_NAME = {e.name: e for e in ENTRIES}
 ADDR = {e.name: e.address for e in ENTRIES}
 _BY_BYTE = {a: e for e in ENTRIES for a in e.span}
+_SPAN = {e.name: (e.address, e.size) for e in ENTRIES}
 
 # The addresses the driver uses (named, so nobody writes a bare 30).
 MODEL_NUMBER = ADDR["model_number"]
@@ -112,13 +113,17 @@ class ControlTable:
             self.data[e.address:e.address + e.size] = e.default.to_bytes(e.size, "little")
 
     def get(self, name: str) -> int:
-        e = BY_NAME[name]
-        return int.from_bytes(self.data[e.address:e.address + e.size], "little")
+        a, size = _SPAN[name]
+        d = self.data
+        return d[a] if size == 1 else d[a] | d[a + 1] << 8
 
     def set(self, name: str, value: int) -> None:
         """Internal update (servo model): no access check."""
-        e = BY_NAME[name]
-        self.data[e.address:e.address + e.size] = int(value).to_bytes(e.size, "little")
+        a, size = _SPAN[name]
+        v = int(value)
+        self.data[a] = v & 0xFF
+        if size == 2:
+            self.data[a + 1] = (v >> 8) & 0xFF
 
     def read(self, address: int, length: int) -> bytes | None:
         """Bytes address..address+length-1, or None when that runs past the table."""
@@ -131,6 +136,15 @@ class ControlTable:
         problems: list[str] = []
         if not values:
             return ["empty write"]
+        exact = _BY_BYTE.get(address)
+        if exact is not None and exact.address == address and exact.size == len(values):
+            # the common case (one whole entry, e.g. a goal position): no copy needed
+            if not exact.writable:
+                return [f"{exact.name} ({exact.address}) is read-only"]
+            v = int.from_bytes(values, "little")
+            if not exact.minimum <= v <= exact.maximum:
+                return [f"{exact.name} = {v} outside {exact.minimum}..{exact.maximum}"]
+            return []
         if address < 0 or address + len(values) > TABLE_SIZE:
             return [f"addresses {address}..{address + len(values) - 1} run past the table (0..{TABLE_SIZE - 1})"]
         after = bytearray(self.data)
@@ -145,9 +159,10 @@ class ControlTable:
                 problems.append(f"{e.name} = {v} outside {e.minimum}..{e.maximum}")
         return problems
 
-    def write(self, address: int, values: bytes) -> list[str]:
-        """Apply a write if acceptable; return the reasons it was refused otherwise."""
-        problems = self.check_write(address, values)
+    def write(self, address: int, values: bytes, checked: bool = False) -> list[str]:
+        """Apply a write if acceptable (``checked``: the caller has run check_write already);
+        return the reasons it was refused otherwise."""
+        problems = [] if checked else self.check_write(address, values)
         if not problems:
             self.data[address:address + len(values)] = values
         return problems

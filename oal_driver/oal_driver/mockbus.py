@@ -45,6 +45,7 @@ from .servo_model import SimServo
 from .units import byte_time_s
 
 STATE_PERIOD_S = 0.010
+STEP_S = 0.004  # physics resolution of the simulated servos
 OTHER_MODEL = 18  # AX-18A: what --wrong-model servos report
 PARSER_RESET_S = 0.050  # a packet left incomplete this long is dropped (servo rx timeout)
 
@@ -116,6 +117,14 @@ class MockBus:
         """Servos answering to an id now (broadcast: all), missing ones excluded."""
         return [s for s in self.servos if (servo_id == p1.BROADCAST_ID or s.id == servo_id)
                 and s.servo_id not in self.faults.missing]
+
+    def _index(self) -> dict[int, list[SimServo]]:
+        """Present servos by their current id (ids can be rewritten, so built per packet)."""
+        index: dict[int, list[SimServo]] = {}
+        for s in self.servos:
+            if s.servo_id not in self.faults.missing:
+                index.setdefault(s.id, []).append(s)
+        return index
 
     def step(self, dt: float) -> None:
         for s in self.servos:
@@ -193,8 +202,9 @@ class MockBus:
             sw = p1.parse_sync_write(params)
         except ValueError:
             return  # malformed: a broadcast has nobody to answer with an error
+        index = self._index()
         for sid, values in sw.data.items():
-            for s in self.present(sid):
+            for s in index.get(sid, ()):
                 s.write(sw.address, values)
 
     def deliver(self, reply: Reply) -> bytes | None:
@@ -343,8 +353,9 @@ class MockBusServer:
             except InterruptedError:
                 continue
             now = time.monotonic()
-            self.bus.step(now - last_step)
-            last_step = now
+            if now - last_step >= STEP_S:
+                self.bus.step(now - last_step)
+                last_step = now
             if self._ctl and self._ctl in ready:
                 self._control()
             if can_read and self.master in ready:

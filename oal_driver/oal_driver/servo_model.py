@@ -135,7 +135,7 @@ class SimServo:
             return bad
         t = self.table
         wrote_torque_limit = address <= 35 and address + len(values) > 34
-        self.table.write(address, values)
+        self.table.write(address, values, checked=True)
         extra = 0
         if address <= 31 and address + len(values) > 30:
             goal = t.get("goal_position")
