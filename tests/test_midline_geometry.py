@@ -132,3 +132,20 @@ def test_trusted_order_swap_is_corrected():
     assert o.reordered and o.indices.tolist() == [0, 1, 3, 2, 4, 5, 6, 7]
     with pytest.raises(MidlineError, match="exactly 8"):
         tr.order(p[:7], trusted=True)
+
+
+def test_continuity_assignment_is_the_minimum_displacement_one():
+    from itertools import permutations
+
+    from oal_tracking.midline import continuity_order
+
+    rng = np.random.default_rng(4)
+    for trial in range(200):
+        prev = rng.uniform(0, 0.1, size=(4, 3))
+        pts = prev + rng.normal(0, 0.02 if trial % 2 else 0.004, size=(4, 3))
+        pts = pts[rng.permutation(4)]
+        o = continuity_order(pts, None, prev, max_jump_m=1.0)
+        cost = np.linalg.norm(prev[:, None, :2] - pts[None, :, :2], axis=2)
+        best = min(permutations(range(4)), key=lambda pm: sum(cost[i, pm[i]] for i in range(4)))
+        got = sum(cost[i, o.indices[i]] for i in range(4))
+        assert got == pytest.approx(sum(cost[i, best[i]] for i in range(4)), abs=1e-12)

@@ -111,13 +111,11 @@ class MidlineExtractor:
             ids = np.full(n, -1)
             res = np.full(n, np.nan)
             if len(lm):
-                eq = np.all(lm.positions[None, :, :] == ms.positions[:, None, :], axis=2)  # exact float32
-                for k in np.flatnonzero(seen).tolist():
-                    j = np.flatnonzero(eq[k])
-                    if j.size:
-                        ids[k], res[k] = int(lm.ids[j[0]]), float(lm.residuals[j[0]])
-                        if lm.occluded[j[0]]:
-                            seen[k] = False
+                eq = (lm.positions[None, :, :] == ms.positions[:, None, :]).all(axis=2)  # exact float32
+                hit = eq.any(axis=1) & seen
+                j = eq.argmax(axis=1)[hit]
+                ids[hit], res[hit] = lm.ids[j], lm.residuals[j]
+                seen[np.flatnonzero(hit)[lm.occluded[j]]] = False
             return pos, seen, ids, res, True, ""
         if cfg.mode == "marker_ids":
             pos, seen = nan3.copy(), np.zeros(n, bool)

@@ -114,13 +114,22 @@ def continuity_order(points: np.ndarray, valid: np.ndarray | None, previous: np.
     if cand.size == 0:
         return Ordering(idx, True)
     slots = np.flatnonzero(known)
-    cost = np.linalg.norm(prev[slots][:, None, :2] - p[cand][None, :, :2], axis=2)
-    big = 1e6
-    gated = np.where(cost <= max_jump_m, cost, big)
-    rows, cols = linear_sum_assignment(gated)
-    for r_, c_ in zip(rows, cols, strict=True):
-        if gated[r_, c_] < big:
-            idx[slots[r_]] = cand[c_]
+    diff = prev[slots][:, None, :2] - p[cand][None, :, :2]
+    cost = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
+    near_c = cost.argmin(axis=1)
+    near_r = cost.argmin(axis=0)
+    rows_i = np.arange(slots.size)
+    if (slots.size <= cand.size and np.all(near_r[near_c] == rows_i)
+            and np.all(cost[rows_i, near_c] <= max_jump_m)):
+        # Every known slot's nearest point has that slot as its nearest too, within the gate:
+        # that mutual matching is the minimum-displacement assignment (the common case).
+        idx[slots] = cand[near_c]
+    else:
+        big = 1e6
+        gated = np.where(cost <= max_jump_m, cost, big)
+        rows, cols = linear_sum_assignment(gated)
+        keep = gated[rows, cols] < big
+        idx[slots[rows[keep]]] = cand[cols[keep]]
     return Ordering(idx, True, reordered=bool(np.any((idx >= 0) & (idx != np.arange(n)))))
 
 
