@@ -98,7 +98,7 @@ def test_there_is_a_parameter_file_per_paper_experiment():
     names = {p.stem for p in PARAM_FILES}
     assert {"sparse_posts_ellipse", "sparse_posts_phi_sweep", "sparse_posts_theta_sweep",
             "dense_posts_travelling_wave", "dense_posts_phi_sweep", "parallel_walls_fs",
-            "beyond_reach_posts_ellipse"} <= names
+            "beyond_reach_posts_ellipse", "single_post_head_contact_left", "single_post_head_contact_right"} <= names
 
 
 @pytest.mark.parametrize("path", PARAM_FILES, ids=lambda p: p.stem)

@@ -106,7 +106,7 @@ def test_ellipse_gaits_equal_gaitpaths_and_modes_and_the_family_members_coincide
     gaits = gaitlib.load_gaits()
     for g in gaits.values():
         s = g.shape
-        if s.family != "ellipse":
+        if not isinstance(s, gaitlib.TemplateShape) or s.family != "ellipse":
             continue
         expect = modes.joint_angles(modes.serpenoid_basis(6, g.fs),
                                     gaitpaths.ellipse(2 * PI * PHASES, s.amplitude, s.phi, s.theta))
@@ -286,3 +286,12 @@ def test_malformed_library_files_are_refused(tmp_path, text, msg):
 def test_missing_file_is_a_clear_error(tmp_path):
     with pytest.raises(gaitlib.GaitLibraryError, match=r"cannot read gait library .*nothere.yaml"):
         gaitlib.find_gait("g1", tmp_path / "nothere.yaml")
+
+
+def test_the_optimizers_head_contact_gaits_for_left_and_right_posts_are_shipped():
+    gaits = gaitlib.load_gaits()
+    for side in ("left", "right"):
+        mine = [g for g in gaits.values() if g.name.startswith(f"head_contact_{side}")]
+        assert mine and all(g.source.kind == "optimizer" and g.library == "optimized" for g in mine), side
+        for g in mine:
+            gaitlib.check_gait_for_robot(g, YAW, ROBOT.yaw_limits_rad())

@@ -40,7 +40,7 @@ from .gait_schedule import (
     SettingsError,
     settings_from_parameters,
 )
-from .gaitlib import GaitLibraryError
+from .gaitlib import GaitCatalog, GaitLibraryError
 from .robot import RobotConfigError, load_robot
 
 NODE_NAME = "gait_generator"
@@ -64,7 +64,9 @@ class GaitGenerator(Node):
             # float parameters also take integers (`period_s: 2`); settings_from_parameters checks the types
             self.declare_parameter(name, default, ParameterDescriptor(
                 description=description, dynamic_typing=isinstance(default, float)))
-        self._settings = settings_from_parameters(self._values(), self._joint_names, self._robot_limits)
+        self._catalog = GaitCatalog()
+        self._settings = settings_from_parameters(self._values(), self._joint_names, self._robot_limits,
+                                                  self._catalog)
         self._pending: GeneratorSettings | None = None
         self._schedule = GaitSchedule(self._settings.motion(), self._settings.cycles, self._settings.ramp_s)
         self.add_on_set_parameters_callback(self._validate_parameters)
@@ -103,7 +105,8 @@ class GaitGenerator(Node):
         if not overrides:
             return SetParametersResult(successful=True)
         try:
-            self._pending = settings_from_parameters(self._values(overrides), self._joint_names, self._robot_limits)
+            self._pending = settings_from_parameters(self._values(overrides), self._joint_names, self._robot_limits,
+                                                     self._catalog)
         except SettingsError as exc:
             self.get_logger().warning(f"rejected parameter change {overrides}: {exc}")
             return SetParametersResult(successful=False, reason=str(exc))

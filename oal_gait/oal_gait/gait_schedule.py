@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from .gaitlib import Gait, GaitEvaluator, GaitLibraryError, check_gait_for_robot, find_gait
+from .gaitlib import Gait, GaitCatalog, GaitEvaluator, GaitLibraryError, check_gait_for_robot
 
 IDLE, RAMP_IN, RUNNING, RAMP_OUT = "idle", "ramp_in", "running", "ramp_out"
 STATES = (IDLE, RAMP_IN, RUNNING, RAMP_OUT)
@@ -357,7 +357,8 @@ def _num(values: Mapping[str, Any], name: str) -> float:
 
 
 def settings_from_parameters(values: Mapping[str, Any], joint_names: Sequence[str],
-                             robot_limits_rad: Sequence[float]) -> GeneratorSettings:
+                             robot_limits_rad: Sequence[float], catalog: GaitCatalog | None = None
+                             ) -> GeneratorSettings:
     """Validate a full parameter set against the gait libraries and the robot description."""
     missing = [n for n in PARAMETERS if n not in values]
     if missing:
@@ -401,7 +402,7 @@ def settings_from_parameters(values: Mapping[str, Any], joint_names: Sequence[st
     if not isinstance(gait_file, str):
         raise SettingsError(f"gait_file must be a string (empty = search config/gaits/), got {gait_file!r}")
     try:
-        gait = find_gait(name, gait_file or None)
+        gait = (catalog or GaitCatalog()).find_gait(name, gait_file or None)
         evaluator = gait.evaluator()
         peak = check_gait_for_robot(gait, tuple(joint_names), limits, scale, evaluator)
     except GaitLibraryError as exc:

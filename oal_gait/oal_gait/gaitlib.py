@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -345,6 +345,9 @@ def parse_library(data: Any, path: Path | None = None) -> GaitLibrary:
     return GaitLibrary(name=name, path=path, gaits=gaits)
 
 
+_YamlLoader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml: ~10x faster than the pure-Python parser
+
+
 def load_library(path: str | Path) -> GaitLibrary:
     """Read and validate one library file."""
     p = Path(path)
@@ -353,10 +356,41 @@ def load_library(path: str | Path) -> GaitLibrary:
     except OSError as exc:
         raise GaitLibraryError(f"cannot read gait library {p}: {exc.strerror or exc}") from None
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_YamlLoader)
     except yaml.YAMLError as exc:
         raise GaitLibraryError(f"{p}: not valid YAML: {exc}") from None
     return parse_library(data, p)
+
+
+class GaitCatalog:
+    """Loads libraries like :func:`load_gaits` / :func:`find_gait`, re-reading a file only when it changed.
+
+    For a long-running process (the node validates every parameter change against the
+    libraries and must not stall its sample stream re-parsing unchanged files).
+    """
+
+    def __init__(self) -> None:
+        self._cache: dict[Path, tuple[tuple[int, int], GaitLibrary]] = {}
+
+    def load_library(self, path: str | Path) -> GaitLibrary:
+        p = Path(path)
+        try:
+            st = p.stat()
+        except OSError:
+            return load_library(p)  # raises the clear error
+        key = (st.st_mtime_ns, st.st_size)
+        hit = self._cache.get(p)
+        if hit is not None and hit[0] == key:
+            return hit[1]
+        lib = load_library(p)
+        self._cache[p] = (key, lib)
+        return lib
+
+    def load_gaits(self, gait_file: str | Path | None = None) -> dict[str, Gait]:
+        return load_gaits(gait_file, loader=self.load_library)
+
+    def find_gait(self, name: str, gait_file: str | Path | None = None) -> Gait:
+        return find_gait(name, gait_file, loader=self.load_library)
 
 
 # --------------------------------------------------------------------------- lookup
@@ -383,14 +417,15 @@ def resolve_gait_file(gait_file: str | Path) -> Path:
     return p
 
 
-def load_gaits(gait_file: str | Path | None = None) -> dict[str, Gait]:
+def load_gaits(gait_file: str | Path | None = None,
+               loader: Callable[[Path], GaitLibrary] = load_library) -> dict[str, Gait]:
     """All gaits of one file, or of every library in config/gaits/ (names unique across files)."""
     files = [resolve_gait_file(gait_file)] if gait_file else library_files()
     if not files:
         raise GaitLibraryError(f"no gait library files (*.yaml) in {gaits_dir()}")
     found: dict[str, Gait] = {}
     for f in files:
-        for g in load_library(f).gaits:
+        for g in loader(f).gaits:
             if g.name in found:
                 raise GaitLibraryError(
                     f"gait {g.name!r} is defined twice: in {found[g.name].file} and in {f}; "
@@ -399,9 +434,10 @@ def load_gaits(gait_file: str | Path | None = None) -> dict[str, Gait]:
     return found
 
 
-def find_gait(name: str, gait_file: str | Path | None = None) -> Gait:
+def find_gait(name: str, gait_file: str | Path | None = None,
+              loader: Callable[[Path], GaitLibrary] = load_library) -> Gait:
     """The gait called name, from gait_file or from the default search; unknown names list the known."""
-    gaits = load_gaits(gait_file)
+    gaits = load_gaits(gait_file, loader)
     if name not in gaits:
         where = str(resolve_gait_file(gait_file)) if gait_file else f"{gaits_dir()}/*.yaml"
         raise GaitLibraryError(f"unknown gait {name!r} in {where}; known gaits: {', '.join(sorted(gaits))}")
