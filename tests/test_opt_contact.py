@@ -188,3 +188,20 @@ def test_friction_regularisation_fallback_model(coulomb, viscous):
     fields, eps = contact.post_fields_robust(coulomb, 1, "left", w, w)
     assert eps == coulomb.ground.eps  # converges at the default: no fallback used
     assert contact.post_fields_robust(viscous, 1, "left", w, w)[1] is None
+
+
+def test_exact_pose_change_agrees_with_the_line_integral_to_first_order(viscous):
+    # a short lattice-like path: the SE(2) pose change and the line integral of V1 agree to
+    # first order, and the gap shrinks like the square of the path size
+    gaps = []
+    for size in (0.2, 0.1):
+        path = np.array([[0.3, 0.1], [0.3 + size, 0.1], [0.3 + size, 0.1 + size]])
+        m = viscous.with_frame("link:1")
+        mids = 0.5 * (path[1:] + path[:-1])
+        li = float(np.sum(connection(m, mids, fixed=("y",)).A[:, 0, :] * np.diff(path, axis=0)))
+        pose = contact.path_pose_change(viscous, 1, path, substeps=16)
+        gaps.append(abs(pose[0] - li))
+        assert abs(pose[0]) > 5 * gaps[-1]
+    assert gaps[1] < gaps[0] / 3
+    with pytest.raises(contact.ContactError, match="path must be"):
+        contact.path_pose_change(viscous, 1, np.zeros((1, 2)))

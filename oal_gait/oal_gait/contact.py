@@ -295,3 +295,32 @@ def optimize_post(model: Model, i0: int, side: str, n: int, theta_m: float, algo
     opt = optimize_fields(w, w, fields.v1, fields.v2, algorithm=algorithm, weight_rule=weight_rule)
     return PostOptimum(fields=fields, optimum=opt, theta_m=float(theta_m), n=int(n), algorithm=algorithm,
                        weight_rule=weight_rule)
+
+
+def path_pose_change(model: Model, i0: int, path: np.ndarray, substeps: int = 4) -> np.ndarray:
+    """Exact pose change (x, y, alpha) of the link-i0 frame along a shape path on the post.
+
+    The lattice objective is the line integral of V1 (first order, like the paper). This
+    integrates the held connection (link i0 laterally fixed) on SE(2) instead: each segment
+    is cut into ``substeps`` pieces, the body velocity A(w_mid) dw of a piece is applied
+    through the exact SE(2) exponential, pieces composed in order. x and y are in the
+    frame's initial axes (metres); x is the forward displacement, y comes only from turning
+    (the frame itself never moves sideways).
+    """
+    from .reconstruction import se2_compose, se2_exp
+
+    p = np.asarray(path, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 2 or p.shape[0] < 2:
+        raise ContactError(f"path must be (L >= 2, 2) shape samples, got shape {p.shape}")
+    if not isinstance(substeps, int) or substeps < 1:
+        raise ContactError(f"substeps must be an integer >= 1, got {substeps!r}")
+    m = model.with_frame(contact_frame(model, i0))
+    s = (np.arange(substeps) + 0.5) / substeps
+    a, b = p[:-1], p[1:]
+    mids = (a[:, None, :] + s[None, :, None] * (b - a)[:, None, :]).reshape(-1, 2)
+    dw = np.repeat((b - a) / substeps, substeps, axis=0)
+    xi = np.einsum("kij,kj->ki", connection(m, mids, fixed=("y",)).A, dw)
+    g = np.zeros(3)
+    for step in se2_exp(xi):
+        g = se2_compose(g, step)
+    return g

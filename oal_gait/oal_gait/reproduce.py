@@ -221,9 +221,13 @@ def claims(study: Study) -> list[dict[str, Any]]:
     paper_disp = {1: 0.35, 2: 0.12, 3: 0.06}
     ours_disp = {}
     sens = study.sensitivity()
+    from .contact import path_pose_change
+
     for i0, p in paper_disp.items():
         post = study.post(i0, "left")
         d = post.displacement_bl
+        pose = path_pose_change(study.model, i0, post.optimum.path.shapes)
+        body = post.fields.body_length
         ours_disp[i0] = d
         out.append(_claim(
             f"best_displacement_i0_{i0}",
@@ -231,7 +235,9 @@ def claims(study: Study) -> list[dict[str, Any]]:
             p, round(d, 4), abs(d - p) <= rel * p, f"within {rel:.0%} of the paper",
             f"path {len(post.optimum.path.vertices)} vertices from {np.round(post.optimum.path.start, 3).tolist()} "
             f"to {np.round(post.optimum.path.end, 3).tolist()}; V2 non-conservative residual "
-            f"{post.optimum.v2_residual:.3f}; with the paper's tail-vertex weights {study.tail_rule(i0):.4f} BL; "
+            f"{post.optimum.v2_residual:.3f}; exact SE(2) pose change of link {i0} along the path (x, y in its "
+            f"initial axes): x {pose[0] / body:.4f} BL, y {pose[1] / body:.4f} BL, turn {pose[2]:.3f} rad; "
+            f"with the paper's tail-vertex weights {study.tail_rule(i0):.4f} BL; "
             f"sensitivity to theta_m (n = {SENSITIVITY_GRID}; reported, not used): "
             + ", ".join(f"{tm:g} rad: {v[i0]:.4f}" for tm, v in sens.items())))
     dec = ours_disp[1] > ours_disp[2] > ours_disp[3]

@@ -57,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from ..balance import BalanceError
-    from ..contact import ContactError, max_joint_angle
+    from ..contact import ContactError, max_joint_angle, path_pose_change
     from ..lattice import LatticeError
     from ..reproduce import Study, robot_joint_limits
 
@@ -69,6 +69,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"oal optimize: {e}", file=sys.stderr)
         return 2
     path = post.optimum.path
+    body = post.fields.body_length
+    pose = path_pose_change(study.model, args.i0, path.shapes)
     info = {
         "i0": args.i0, "side": args.side, "algorithm": args.algorithm,
         "max_displacement_bl": post.displacement_bl,
@@ -78,6 +80,10 @@ def run(args: argparse.Namespace) -> int:
         "arcs_against_v2_fraction": post.optimum.arc_disagreement,
         "seconds": path.seconds,
         "path_line_integral_m": path.value,
+        "exact_pose_change": {"x_bl": float(pose[0] / body), "y_bl": float(pose[1] / body),
+                              "alpha_rad": float(pose[2]),
+                              "note": "link-i0 frame integrated on SE(2) along the path (held connection), "
+                                      "beside the first-order line integral the optimizer maximises"},
         "max_joint_angle_rad": max_joint_angle(study.model.basis, path.shapes),
         "joint_limit_rad": float(robot_joint_limits(study.model.chain.n_joints).min()),
         "parameters": study.parameters(),
