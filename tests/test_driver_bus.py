@@ -218,3 +218,35 @@ def test_rotating_subset_covers_every_servo(started):
     for _ in range(4):
         seen += [s.name for s in ctrl.cycle()[0]]
     assert sorted(set(seen)) == sorted(j.name for j in ROBOT.joints)
+
+
+def test_start_up_sequence_slow_move_to_straight_then_torque(tmp_path):
+    """Ping all, configure (moving speed = the slow start-up speed), goals straight, torque on,
+    settle, then the running speed: in that order on the bus."""
+    trace = tmp_path / "trace"
+    with MockBusProcess(["--ids", "1-11", "--initial-ticks", "560", "--trace", str(trace)]) as m:
+        bus = make_bus(m.path)
+        bus.open()
+        ctrl = Controller(bus)
+        t0 = time.monotonic()
+        assert ctrl.start(startup_speed_rad_s=0.5, control_speed_rad_s=3.0, settle_timeout_s=10.0,
+                          log=lambda m: None) == []
+        took = time.monotonic() - t0
+        assert all(abs(v - 512) <= 2 for v in m.control.present_positions().values())  # settled
+        bus.close()
+    # 48 ticks at 0.5 rad/s (43 speed units): about 0.5 s, not the 0.04 s of full speed
+    assert 0.3 < took < 3.0
+    slow, fast = round(0.5 / (0.111 * 2 * math.pi / 60)), round(3.0 / (0.111 * 2 * math.pi / 60))
+    packets = [p for _, p in read_trace(trace)]
+    first = {}
+    for i, p in enumerate(packets):
+        if p.code == p1.WRITE and p.params[0] == 32:
+            first.setdefault(("speed", int.from_bytes(p.params[1:3], "little")), i)
+        elif p.code == p1.WRITE and p.params[0] == 24 and p.params[1] == 1:
+            first.setdefault("torque", i)
+        elif p.code == p1.SYNC_WRITE:
+            first.setdefault("straight", i)
+            assert set(p1.parse_sync_write(p.params).data.values()) == {(512).to_bytes(2, "little")}
+    assert first[("speed", slow)] < first["straight"] < first["torque"] < first[("speed", fast)]
+    pings = [p.servo_id for p in packets[:first[("speed", slow)]] if p.code == p1.PING]
+    assert sorted(set(pings)) == list(range(1, 12))

@@ -218,37 +218,73 @@ def test_bad_parameter_rejected_with_a_reason(tmp_path):
 def test_port_vanishing_torque_off_attempted_exit_nonzero(tmp_path, ros):
     with MockBusProcess(["--ids", "1-11"], link=tmp_path / "bus") as mock, \
             running(driver_cmd(tmp_path, tmp_path / "bus"), env=workspace_env()) as proc:
-        deadline = time.monotonic() + 30
-        while time.monotonic() < deadline and mock.control.state()["state"]["torque_enable"]["1"] != 1:
-            time.sleep(0.1)
+        wait_torque_on(mock)
         time.sleep(0.3)
         mock.control.send(vanish=True)
-        code, out = finish(proc, sig=0, timeout=20) if proc.wait(timeout=20) is not None else (None, "")
+        code = proc.wait(timeout=20)  # exits by itself
+        out = proc.stdout.read()
     assert code == 1, out
     assert "lost" in out and "torque off attempted" in out
     assert "Traceback" not in out
 
 
-@pytest.mark.parametrize("torque_off", [True, False])
-def test_sigterm_torque_off_on_exit(tmp_path, torque_off):
+def wait_torque_on(mock, sid=11, timeout=30.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and mock.control.state()["state"]["torque_enable"][str(sid)] != 1:
+        time.sleep(0.1)
+
+
+def test_overload_reported_recovered_on_request_then_sigterm_torque_off(tmp_path, ros):
+    from diagnostic_msgs.msg import DiagnosticArray
+    from std_srvs.srv import Trigger
+
+    node, executor = ros
+    diags = []
+    node.create_subscription(DiagnosticArray, "diagnostics", diags.append, 50)
+    client = node.create_client(Trigger, "/ax12_driver/recover")
     trace = tmp_path / "trace"
+
+    def servo_status(name):
+        found = [s for a in diags for s in a.status if s.name == f"ax12_driver: {name}"]
+        return found[-1] if found else None
+
     with MockBusProcess(["--ids", "1-11", "--trace", str(trace)], link=tmp_path / "bus") as mock, \
-            running(driver_cmd(tmp_path, tmp_path / "bus", torque_off_on_exit=torque_off),
-                    env=workspace_env()) as proc:
-        deadline = time.monotonic() + 30
-        while time.monotonic() < deadline and mock.control.state()["state"]["torque_enable"]["11"] != 1:
-            time.sleep(0.1)
-        time.sleep(0.3)
+            running(driver_cmd(tmp_path, tmp_path / "bus"), env=workspace_env()) as proc:
+        wait_torque_on(mock)
+        mock.control.send(overload=[5])
+        assert spin_until(executor, lambda: (st := servo_status("joint_5")) is not None
+                          and "overload" in st.message and st.level == b"\x02", 10.0)
+        assert mock.control.state()["state"]["torque_limit"]["5"] == 0  # the servo's alarm shutdown
+        mock.control.send(overload=[])
+        assert spin_until(executor, client.service_is_ready, 10.0)
+        future = client.call_async(Trigger.Request())
+        assert spin_until(executor, future.done, 10.0)
+        assert future.result().success and "joint_5 (id 5): torque limit restored" in future.result().message
+        assert mock.control.state()["state"]["torque_limit"]["5"] == 1023
+        diags.clear()
+        assert spin_until(executor, lambda: (st := servo_status("joint_5")) is not None and st.level == b"\x00",
+                          10.0)
         code, out = finish(proc, signal.SIGTERM)
         time.sleep(0.1)
         torque = set(mock.control.state()["state"]["torque_enable"].values())
     assert code == 0, out
     packets = read_trace(trace)
-    offs = sum(p.raw == TORQUE_OFF_BROADCAST for _, p in packets)
-    if torque_off:
-        assert offs == 1 and packets[-1][1].raw == TORQUE_OFF_BROADCAST and torque == {0}
-    else:
-        assert offs == 0 and torque == {1} and "torque_off_on_exit is false" in out
+    assert packets[-1][1].raw == TORQUE_OFF_BROADCAST and torque == {0}
+    assert sum(p.raw == TORQUE_OFF_BROADCAST for _, p in packets) == 1
+
+
+def test_sigterm_without_torque_off_on_exit_leaves_torque_on(tmp_path):
+    trace = tmp_path / "trace"
+    with MockBusProcess(["--ids", "1-11", "--trace", str(trace)], link=tmp_path / "bus") as mock, \
+            running(driver_cmd(tmp_path, tmp_path / "bus", torque_off_on_exit=False), env=workspace_env()) as proc:
+        wait_torque_on(mock)
+        time.sleep(0.2)
+        code, out = finish(proc, signal.SIGTERM)
+        time.sleep(0.1)
+        torque = set(mock.control.state()["state"]["torque_enable"].values())
+    assert code == 0, out
+    assert not any(p.raw == TORQUE_OFF_BROADCAST for _, p in read_trace(trace))
+    assert torque == {1} and "torque_off_on_exit is false" in out
 
 
 def test_oal_driver_node_passes_ros_args(tmp_path):
