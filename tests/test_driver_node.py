@@ -18,7 +18,7 @@ import yaml
 from oal_driver import protocol1 as p1
 from oal_driver.mockbus import MockBusProcess, iter_sync_writes, read_trace
 from oal_gait.robot import load_robot
-from support.ros import installed_executable, running, spin_until, workspace_env
+from support.ros import get_remote_parameters, installed_executable, running, spin_until, workspace_env
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -273,12 +273,19 @@ def test_overload_reported_recovered_on_request_then_sigterm_torque_off(tmp_path
     assert sum(p.raw == TORQUE_OFF_BROADCAST for _, p in packets) == 1
 
 
-def test_sigterm_without_torque_off_on_exit_leaves_torque_on(tmp_path):
+def test_robot_params_file_then_sigterm_without_torque_off_on_exit(tmp_path, ros, repo_root):
+    node, executor = ros
     trace = tmp_path / "trace"
+    params_file = repo_root / "config" / "params" / "driver.yaml"
+    cmd = driver_cmd(tmp_path, tmp_path / "bus", torque_off_on_exit=False)
+    cmd[-2:-2] = ["--params-file", str(params_file)]  # the robot's file first, the test's overrides after
     with MockBusProcess(["--ids", "1-11", "--trace", str(trace)], link=tmp_path / "bus") as mock, \
-            running(driver_cmd(tmp_path, tmp_path / "bus", torque_off_on_exit=False), env=workspace_env()) as proc:
+            running(cmd, env=workspace_env()) as proc:
         wait_torque_on(mock)
-        time.sleep(0.2)
+        got = get_remote_parameters(node, "/ax12_driver", ["read_back", "max_speed_rad_s", "torque_off_on_exit",
+                                                           "joint_3.servo_id", "joint_3.limit_rad"], executor)
+        assert got == {"read_back": "yaw", "max_speed_rad_s": 5.0, "torque_off_on_exit": False,
+                       "joint_3.servo_id": 3, "joint_3.limit_rad": ROBOT.joint("joint_3").limit_rad}
         code, out = finish(proc, signal.SIGTERM)
         time.sleep(0.1)
         torque = set(mock.control.state()["state"]["torque_enable"].values())
