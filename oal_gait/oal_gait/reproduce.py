@@ -149,13 +149,14 @@ class Study:
     def dense(self) -> DenseFields:
         return dense_fields(self.model, self.lattice, self.lattice)
 
-    def dense_sweep(self) -> tuple[np.ndarray, np.ndarray]:
+    def dense_sweep(self, amplitude: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Forward displacement (BL, forward direction) of the ellipse family vs phi."""
+        amp = self.theta_m if amplitude is None else float(amplitude)
         phis = np.linspace(0.0, math.pi / 2, self.settings.dense_phis)
         t = phases(241)
         disp = []
         for phi in phis:
-            d = dense_displacement(self.model, ellipse(t, self.theta_m, float(phi)))
+            d = dense_displacement(self.model, ellipse(t, amp, float(phi)))
             disp.append(abs(d))  # the reverse direction gives -d: run the gait forward
         return phis, np.asarray(disp)
 
@@ -295,12 +296,15 @@ def claims(study: Study) -> list[dict[str, Any]]:
                       f"forward displacement (BL/cycle) per f_s: {walls}"))
     phis, disp = study.dense_sweep()
     j = int(np.argmax(disp))
+    _, half = study.dense_sweep(0.5 * study.theta_m)
     out.append(_claim("dense_optimum_travelling_wave",
                       "among dense posts the best ellipse gait (phi in [0, pi/2]) is the travelling wave",
                       round(math.pi / 2, 4), round(float(phis[j]), 4), j == phis.size - 1,
                       "argmax at phi = pi/2 (the last sweep point)",
                       "displacement (BL) per phi: " + ", ".join(f"{a:.2f}:{b:.4f}" for a, b in zip(phis, disp,
-                                                                                                  strict=True))))
+                                                                                                  strict=True))
+                      + f"; at half the amplitude the argmax is phi = {phis[int(np.argmax(half))]:.2f}: "
+                      + ", ".join(f"{a:.2f}:{b:.4f}" for a, b in zip(phis, half, strict=True))))
     return out
 
 
