@@ -40,7 +40,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Obstacle-aided gait optimization: V1 (forward row with link i0 held laterally) and "
                     "V2 (free lateral row of link i0, oriented so that moves along it keep the body on the "
                     "post) on an (n+1)^2 lattice; the maximum-weight path of the DAG of moves toward higher "
-                    "potential of V2. Displacement = line integral of V1 along the path / body length.")
+                    "potential of V2. Sign convention (y to the left): left post V2 = +A_y, right post "
+                    "V2 = -A_y, so dw . V2 > 0 presses link i0 on the post. Displacement = line integral of "
+                    "V1 along the path / body length (the paper's first-order objective; the exact SE(2) "
+                    "pose change of link i0 is reported beside it). Arc weights: trapezoid (default) or the "
+                    "paper's tail-vertex rule.")
     p.add_argument("--i0", type=int, default=1, help="contact link, 1 = head (default 1)")
     p.add_argument("--side", choices=("left", "right"), default="left", help="side of the post (default left)")
     p.add_argument("--algorithm", choices=("fast", "paper"), default="fast",

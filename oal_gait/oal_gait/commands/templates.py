@@ -14,7 +14,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="For contact links i0 = 1, 2, 3 and both post sides: the best lattice path from every "
                     "start vertex, kept when its displacement exceeds the threshold (the effective paths); "
                     "a direct least-squares ellipse fit (Halir-Flusser) to the effective paths of both sides "
-                    "of each i0. --export writes the optimizer's head-contact gaits as a gait library.")
+                    "of each i0. --export writes the optimizer's head-contact gaits as a gait library: the "
+                    "optimal left/right paths closed by the straight return stroke and resampled uniformly "
+                    "in arc length, and the fitted ellipse as an ellipse-family template (phi > 0: clockwise).")
     add_model_args(p)
     p.add_argument("--threshold-bl", type=float, default=0.1,
                    help="effective-path threshold in body lengths (default 0.1, the paper)")
