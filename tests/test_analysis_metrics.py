@@ -72,6 +72,16 @@ def test_incomplete_last_cycle_is_not_counted():
     assert [c.index for c in M.cycles_from_gait_state(part)] == [0, 1]
 
 
+def test_a_running_sample_on_the_end_boundary_is_not_a_cycle():
+    _, _, gs = sliding_trial(0.2, 0.0, cycles=3)
+    end = 1.0 + 3 * PERIOD
+    extra = M.GaitStateSeries(np.append(gs.t, end), np.append(gs.cycle, 3), np.append(gs.phase, 0.0),
+                              np.append(gs.running, True), np.append(gs.period_s, PERIOD))
+    order = np.argsort(extra.t, kind="stable")
+    extra = M.GaitStateSeries(*(getattr(extra, f)[order] for f in ("t", "cycle", "phase", "running", "period_s")))
+    assert [c.index for c in M.cycles_from_gait_state(extra)] == [0, 1, 2]
+
+
 def test_no_running_gait_is_a_clear_error():
     _, pose, gs = sliding_trial(0.2, 0.0)
     idle = M.GaitStateSeries(gs.t, gs.cycle, gs.phase, np.zeros_like(gs.running), gs.period_s)

@@ -95,8 +95,10 @@ class RecorderNode(Node):
                 _msg_class(msgtype), topic, self._callback_for(topic), qos, raw=True))
         self._diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self._flush_timer = self.create_timer(min(0.1, self.writer.flush_period_s / 2), self._poll)
-        self._diag_timer = self.create_timer(1.0, self._publish_diagnostics)
+        self._received = dict.fromkeys(self.writer.topics, 0)
         self._failed: str | None = None
+        # diagnostics also tell a trial runner that data flows (per-topic received counts)
+        self._diag_timer = self.create_timer(0.25, self._publish_diagnostics)
         self.get_logger().info(
             f"recording {len(self.writer.topics)} topics into {self.writer.path} "
             f"(flush every {self.writer.flush_period_s:g} s)")
@@ -157,6 +159,7 @@ class RecorderNode(Node):
         def callback(data: bytes) -> None:
             if self._failed is None:
                 self.writer.write(topic, self.get_clock().now().nanoseconds, data)
+                self._received[topic] += 1
         return callback
 
     def _poll(self) -> None:
@@ -178,7 +181,8 @@ class RecorderNode(Node):
             name=f"{NODE_NAME}: bag", hardware_id=str(self.writer.path),
             message=self._failed or "recording",
             values=[KeyValue(key="messages", value=str(self.writer.message_count)),
-                    KeyValue(key="segments", value=str(self.writer.segment_count))])
+                    KeyValue(key="segments", value=str(self.writer.segment_count)),
+                    *(KeyValue(key=f"received {t}", value=str(n)) for t, n in self._received.items())])
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
         self._diag.publish(msg)

@@ -1,0 +1,57 @@
+"""`oal trial`: repeats of a gait for a few cycles, each recorded into its own bag."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "trial", help="run trials: N repeats of a gait for C cycles, each recorded to a bag",
+        description="Run the lab protocol against the running gait_generator: for each repeat, return "
+                    "to the start pose (generator idle), set the gait's parameters, start a recorder, "
+                    "start the gait, stop after the cycles, stop the recorder. Bags are named "
+                    "<date>_<gait>_<arena>_<n> in --output-dir (numbering continues after existing "
+                    "bags; nothing is overwritten).")
+    p.add_argument("gait", nargs="?", help="gait name (see `oal gaits list`); or give --params")
+    p.add_argument("--params", metavar="FILE",
+                   help="gait_generator parameter file (config/params/*.yaml); the gait name wins over its `gait`")
+    p.add_argument("--output-dir", required=True, help="directory for the bags")
+    p.add_argument("--arena", default="none", help="arena name (bag names, sidecar layout)")
+    p.add_argument("--cycles", type=int, default=3, help="gait cycles per trial (default 3)")
+    p.add_argument("--repeats", type=int, default=6, help="trials (default 6)")
+    p.add_argument("--period", type=float, metavar="S", help="gait period_s to set")
+    p.add_argument("--settle", type=float, default=1.0, metavar="S", help="straight-pose hold before a trial")
+    p.add_argument("--tail", type=float, default=0.5, metavar="S", help="recording after the gait stops")
+    p.add_argument("--prompt", action="store_true",
+                   help="wait for Enter before each trial (place the robot at the start)")
+    p.add_argument("--json", action="store_true", help="print the trials as JSON")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..trial_runner import TrialError, make_plan
+
+    try:
+        plan = make_plan(args.output_dir, gait=args.gait, params_file=args.params, arena=args.arena,
+                         cycles=args.cycles, repeats=args.repeats, settle_s=args.settle, tail_s=args.tail,
+                         prompt=args.prompt)
+        if args.period is not None:
+            plan.parameters["period_s"] = float(args.period)
+        from ..trial_runner_node import run_plan
+
+        log = (lambda text: print(text, file=sys.stderr)) if args.json else print
+        outcomes = run_plan(plan, log=log)
+    except TrialError as exc:
+        print(f"oal trial: error: {exc}", file=sys.stderr)
+        return 1
+    rows = [{"bag": str(o.bag), "repeat": o.repeat, "cycles": o.cycles_seen, "duration_s": round(o.duration_s, 3)}
+            for o in outcomes]
+    if args.json:
+        print(json.dumps({"gait": plan.gait, "arena": plan.arena, "trials": rows}, indent=2))
+    else:
+        for r in rows:
+            print(f"{r['bag']}: {r['cycles']} cycles in {r['duration_s']:.1f} s")
+    return 0
