@@ -11,6 +11,8 @@ from contextlib import contextmanager
 from functools import lru_cache
 from pathlib import Path
 
+from oal_tracking import rosenv
+
 ROOT = Path(__file__).resolve().parents[2]
 INSTALL = ROOT / "ros2_ws" / "install"
 
@@ -18,22 +20,11 @@ INSTALL = ROOT / "ros2_ws" / "install"
 @lru_cache(maxsize=1)
 def workspace_env() -> dict[str, str]:
     """The environment `source ros2_ws/install/setup.bash` gives, on top of ours."""
-    setup = INSTALL / "setup.bash"
-    if not setup.is_file():
-        raise RuntimeError(f"{setup} missing: build the workspace first (make ws)")
-    out = subprocess.run(
-        ["bash", "-c", f". {setup} >/dev/null && env -0"],
-        check=True, capture_output=True, env=dict(os.environ),
-    ).stdout
-    env = dict(item.split("=", 1) for item in out.decode().split("\0") if "=" in item)
-    return env
+    return rosenv.workspace_env(ROOT / "ros2_ws")
 
 
 def installed_executable(pkg: str, exe: str) -> Path:
-    path = INSTALL / pkg / "lib" / pkg / exe
-    if not path.is_file():
-        raise RuntimeError(f"{path} missing: build the workspace first (make ws)")
-    return path
+    return rosenv.installed_executable(pkg, exe, ROOT / "ros2_ws")
 
 
 @contextmanager
