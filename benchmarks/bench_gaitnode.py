@@ -3,7 +3,8 @@
 Runs the gait_generator executable (ros2_ws/install/... if built, else the venv's console
 script) at rate_hz = 100 with a gait running until stopped, subscribes to joint_commands
 here for S seconds (default 30) from 2 s after its first message, and reports:
-  * achieved rate (messages / receive-time span) and lost grid slots;
+  * achieved rate (messages / receive-time span) and lost grid slots (missing stamps), with
+    how many of them the node itself skipped (late callbacks; its diagnostics count them);
   * inter-message interval at the subscriber (receive times): p50 / p99 / max;
   * stamp - expected time: expected = t0 + k / rate, the k-th sample of the node's grid
     (k = round((stamp - t0) rate)): p50 / p99 / max of |stamp - expected|;
@@ -76,6 +77,7 @@ def cpu_seconds(pid: int) -> float:
 
 def measure(cmd: list[str], env: dict[str, str], seconds: float, warmup: float) -> dict[str, np.ndarray | float]:
     import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import JointState
 
@@ -97,6 +99,14 @@ def measure(cmd: list[str], env: dict[str, str], seconds: float, warmup: float) 
             stamps.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
 
     node.create_subscription(JointState, "joint_commands", on_msg, 1000)
+    skipped: list[int] = []  # the node's own count of samples it skipped (late callbacks), from diagnostics
+
+    def on_diag(msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            if st.name == "gait_generator: schedule":
+                skipped.append(int(next(kv.value for kv in st.values if kv.key == "skipped")))
+
+    node.create_subscription(DiagnosticArray, "diagnostics", on_diag, 100)
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             start_new_session=True)
     try:
@@ -106,12 +116,17 @@ def measure(cmd: list[str], env: dict[str, str], seconds: float, warmup: float) 
         if not first:
             raise RuntimeError("no joint_commands within 60 s")
         recording[0] = True
+        skipped0 = skipped[-1] if skipped else 0
         cpu0, t0 = cpu_seconds(proc.pid), time.monotonic()
         end = t0 + seconds
         while time.monotonic() < end:
             executor.spin_once(timeout_sec=0.01)
         cpu = (cpu_seconds(proc.pid) - cpu0) / (time.monotonic() - t0)
         recording[0] = False
+        end = time.monotonic() + 1.2  # one more diagnostics report (1 Hz)
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.01)
+        node_skipped = (skipped[-1] - skipped0) if skipped else float("nan")
     finally:
         proc.send_signal(signal.SIGINT)
         try:
@@ -125,7 +140,7 @@ def measure(cmd: list[str], env: dict[str, str], seconds: float, warmup: float) 
     if len(recv) < 10:
         raise RuntimeError(f"only {len(recv)} messages received; node output:\n{proc.stdout.read()}")
     return {"recv": np.array(recv, dtype=np.int64), "stamps": np.array(stamps, dtype=np.int64), "cpu": cpu,
-            "exit": code}
+            "exit": code, "node_skipped": node_skipped}
 
 
 def stats(values_ns: np.ndarray) -> tuple[float, float, float]:
@@ -143,7 +158,7 @@ def summarize(data: dict, rate: float, grid: bool) -> dict[str, float]:
     expected = stamps[0] + np.round(k * period).astype(np.int64)  # integer ns: float64 would round to 256 ns
     lost = int(k[-1] + 1 - len(k)) if grid else 0
     out = {"rate_hz": (len(recv) - 1) / ((recv[-1] - recv[0]) * 1e-9), "n": len(recv), "lost_slots": lost,
-           "cpu_share": data["cpu"], "exit": data["exit"]}
+           "cpu_share": data["cpu"], "exit": data["exit"], "node_skipped": data["node_skipped"]}
     for name, values in (("interval", np.diff(recv)), ("stamp_err", stamps - expected), ("latency", recv - stamps)):
         out[f"{name}_p50"], out[f"{name}_p99"], out[f"{name}_max"] = stats(values)
     out["drift_ms"] = float((stamps[-1] - expected[-1]) * 1e-6)
@@ -179,7 +194,7 @@ def main(argv: list[str]) -> int:
           f"(load average {os.getloadavg()[0]:.2f}, {os.cpu_count()} CPUs)")
     print(f"{'metric':<34}{'gait_generator':>16}{'naive timer':>14}{'ideal':>10}{'ours/naive':>12}")
     rows = [("achieved rate (Hz)", "rate_hz", args.rate), ("messages received", "n", args.rate * args.seconds),
-            ("lost grid slots", "lost_slots", 0)]
+            ("lost grid slots", "lost_slots", 0), ("  of which skipped by the node", "node_skipped", 0)]
     for label, key in (("interval", "interval"), ("|stamp - expected|", "stamp_err"), ("latency recv - stamp", "latency")):
         for q in ("p50", "p99", "max"):
             ideal = period_ms if (key == "interval" and q != "max") else (period_ms if key == "interval" else 0.0)

@@ -277,16 +277,41 @@ def test_bad_settings_at_launch_exit_1_with_the_reason(tmp_path, params, message
     assert out.returncode == 1 and message in out.stdout + out.stderr and "Traceback" not in out.stderr
 
 
-def test_oal_gait_node_passes_ros_args_through(ros, tmp_path):
-    params = {"gait": "standing_wave", "period_s": 2, "rate_hz": 20.0}
+def test_oal_gait_node_passes_ros_args_through_and_interpolates_a_table_gait(ros, tmp_path):
+    """`oal gait-node` (installed) with a params file and -p; the optimizer's table gait, spline-interpolated."""
+    from scipy.interpolate import CubicSpline
+
+    from oal_gait.configdir import config_dir
+
+    T, rate = 2.0, 20.0
+    params = {"gait": "head_contact_right_table", "period_s": 2, "rate_hz": rate, "ramp_s": 0.5,
+              "start_on_launch": True}
     oal = str(installed_executable("oal_gait", "oal"))
     with running([oal, "gait-node", "--ros-args", "--params-file", params_file(tmp_path, **params),
-                  "-p", "cycles:=7"], env=workspace_env()) as proc:
-        got = get_remote_parameters(ros.node, "gait_generator", ["gait", "period_s", "rate_hz", "cycles"],
-                                    ros.executor, timeout=20.0)
-        assert got == {**params, "cycles": 7}
-        assert ros.spin_until(lambda: len(ros.commands) >= 3, 10.0)
-        steps = np.diff([_ns(m.header.stamp) for m in ros.commands])
-        assert np.all(steps % 50_000_000 == 0)  # 20 Hz grid
+                  "-p", "cycles:=0"], env=workspace_env()) as proc:
+        got = get_remote_parameters(ros.node, "gait_generator", [*params, "cycles"], ros.executor, timeout=20.0)
+        assert got == {**params, "cycles": 0}
+        assert ros.spin_until(lambda: sum(ros.state(i)["state"] == "running" for i in range(len(ros.states))) >= 12,
+                              20.0), proc.stdout
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=10) == 0, proc.stdout.read()
+    stamps = np.array([_ns(m.header.stamp) for m in ros.commands])
+    assert np.all(np.diff(stamps) % 50_000_000 == 0)  # 20 Hz grid
+    # the table, read here from the library file, through an independent periodic cubic spline
+    lib = yaml.safe_load((config_dir() / "gaits" / "optimized.yaml").read_text())
+    entry = next(g for g in lib["gaits"] if g["name"] == "head_contact_right_table")
+    table = entry["shape"]["table"]
+    samples = np.asarray(table["samples"], dtype=float)
+    spline = CubicSpline(np.linspace(0, 1, len(samples)), samples, bc_type="periodic")
+    basis = modes.serpenoid_basis(entry["n_yaw_joints"], entry["fs"])
+    run = next(ros.state(i) for i in range(len(ros.states)) if ros.state(i)["state"] == "running")
+    anchor = run["stamp_ns"] - round((int(run["cycle"]) + float(run["phase"])) * T * 1e9)
+    checked = 0
+    for m, stamp in zip(ros.commands, stamps, strict=True):
+        if stamp >= anchor:  # full amplitude from the first cycle on
+            phase = ((stamp - anchor) * 1e-9 / T) % 1.0
+            w = spline(phase)
+            expect = w if table["space"] == "joints" else w @ basis.T
+            np.testing.assert_allclose(m.position, expect, atol=1e-7)
+            checked += 1
+    assert checked >= 10
