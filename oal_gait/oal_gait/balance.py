@@ -149,13 +149,22 @@ def _solve_small(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         return np.linalg.solve(a - shift, b[..., None])[..., 0]
 
 
-def _linear_solve(t: _Terms, coef: np.ndarray, free: list[int]) -> np.ndarray:
-    """Exact xi (B, 3) of the linear (viscous) balance with coefficients coef = (c_t, c_n)."""
+def _linear_solve(t: _Terms, coef: np.ndarray, free: list[int], weights: tuple[np.ndarray, np.ndarray] | None = None
+                  ) -> np.ndarray:
+    """Exact xi (B, 3) of the linear (viscous) balance with coefficients coef = (c_t, c_n).
+
+    ``weights`` (each (B, E)) optionally scale the coefficients element by element (used for
+    the reweighted warm start of the friction solve).
+    """
     xi = np.zeros(t.ht.shape[:1] + (3,))
     if not free:
         return xi
-    lt = (coef[0] * t.length)[None, :, None] * t.gt
-    ln = (coef[1] * t.length)[None, :, None] * t.gn
+    ct = (coef[0] * t.length)[None, :]
+    cn = (coef[1] * t.length)[None, :]
+    if weights is not None:
+        ct, cn = ct * weights[0], cn * weights[1]
+    lt = ct[:, :, None] * t.gt
+    ln = cn[:, :, None] * t.gn
     gtt, gnt = np.swapaxes(t.gt, 1, 2), np.swapaxes(t.gn, 1, 2)
     k = -(np.matmul(gtt, lt) + np.matmul(gnt, ln))  # dW/dxi
     b = -(np.matmul(np.swapaxes(lt, 1, 2), t.ht[:, :, None]) + np.matmul(np.swapaxes(ln, 1, 2), t.hn[:, :, None]))
@@ -177,12 +186,16 @@ def _newton(ground: GroundModel, t: _Terms, xi: np.ndarray, free: list[int], sca
     res, w, dw = merit(t, xi)
     res = np.where(np.isfinite(res), res, np.inf)
     iters = 0
+    work, tw = np.arange(xi.shape[0]), t  # working set: re-compacted only when it has shrunk
     for iters in range(1, max_iter + 1):  # noqa: B007 - the count is returned
         active = np.nonzero(res > tol)[0]
         if active.size == 0:
             iters -= 1
             break
-        ta = t.take(active)
+        if active.size < 0.7 * work.size:
+            tw, work = t.take(active), active
+        local = np.searchsorted(work, active)
+        ta = tw if local.size == work.size else tw.take(local)
         xa = xi[active]
         wa, dwa = w[active], dw[active]
         step = np.zeros_like(xa)
@@ -195,7 +208,7 @@ def _newton(ground: GroundModel, t: _Terms, xi: np.ndarray, free: list[int], sca
         new_w, new_dw = wa.copy(), dwa.copy()
         for _ in range(40):
             xt = xa[pending] + alpha[pending, None] * step[pending]
-            rt, wt, dwt = merit(ta.take(pending), xt)
+            rt, wt, dwt = merit(ta if pending.size == active.size else ta.take(pending), xt)
             mt = np.sum((wt[:, free] / fs) ** 2, axis=-1)
             ok = np.isfinite(mt) & (mt <= (1.0 - 1e-4 * alpha[pending]) * m0[pending])
             acc = pending[ok]
