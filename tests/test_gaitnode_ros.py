@@ -218,6 +218,12 @@ def test_gait_change_at_a_boundary_rejections_with_reasons_stop_and_sigterm(ros,
         assert result.successful
         assert ros.spin_until(lambda: any(ros.state(i)["hardware_id"] == "travelling_wave" and
                                           ros.state(i)["blend"] == "" for i in range(len(ros.states))), 10.0)
+        # a rate change re-anchors the sample grid at once: 25 Hz stamps from then on
+        n_rate = len(ros.commands)
+        assert ros.set_parameters(rate_hz=25.0)[0].successful
+        assert ros.spin_until(lambda: len(ros.commands) >= n_rate + 10, 5.0)
+        late = np.diff([_ns(m.header.stamp) for m in ros.commands[-5:]])
+        assert np.all(late == 40_000_000), late
         reply = ros.call("gait_generator/stop")
         assert reply.success and "ramp-out" in reply.message
         assert ros.spin_until(lambda: ros.state()["state"] == "idle", 5.0)
@@ -238,7 +244,7 @@ def test_gait_change_at_a_boundary_rejections_with_reasons_stop_and_sigterm(ros,
     cycles_between = (tg - old_anchor) / (T * 1e9)
     assert abs(cycles_between - round(cycles_between)) < 1e-6 and round(cycles_between) >= 1
     assert int(switch["cycle"]) == int(before["cycle"]) + 1
-    cmd = ros.commands[n_before:]
+    cmd = ros.commands[n_before:n_rate]
     stamps = np.array([_ns(m.header.stamp) for m in cmd])
     pos = np.array([m.position for m in cmd])
     a = 0.7
@@ -255,7 +261,7 @@ def test_gait_change_at_a_boundary_rejections_with_reasons_stop_and_sigterm(ros,
         np.testing.assert_allclose(p, expect, atol=1e-7)
     step = np.max(np.abs(np.diff(pos, axis=0)), axis=1) / (np.diff(stamps) * 1e-9)
     assert np.max(step) <= np.max(np.abs([m.velocity for m in cmd])) * 1.1  # never a jump (per second of stamps)
-    assert np.all(pos[-5:] == 0)
+    assert np.all(np.asarray(ros.commands[-1].position) == 0)
 
 
 @pytest.mark.parametrize("params, message", [

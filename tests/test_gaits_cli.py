@@ -91,7 +91,9 @@ def test_help_of_the_commands():
     assert "--ros-args" in oal("gait-node", "--help").stdout
 
 
-PARAM_FILES = sorted((config_dir() / "params").glob("*.yaml"))
+# the experiment files: those with gait_generator parameters (config/params/ also holds other nodes' files)
+PARAM_FILES = sorted(p for p in (config_dir() / "params").glob("*.yaml")
+                     if "gait_generator" in (yaml.safe_load(p.read_text()) or {}))
 
 
 def test_there_is_a_parameter_file_per_paper_experiment():
