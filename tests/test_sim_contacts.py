@@ -7,7 +7,13 @@ import pytest
 from scipy.optimize import minimize
 
 from oal_gait.contacts import POST, WALL, find_contacts
-from oal_gait.lcp import ContactSolveError, complementarity_error, solve_contacts, solve_enumeration
+from oal_gait.lcp import (
+    ContactSolveError,
+    complementarity_error,
+    solve_compliant,
+    solve_contacts,
+    solve_enumeration,
+)
 
 RNG = np.random.default_rng(12)
 
@@ -173,3 +179,6 @@ def test_compliant_contacts_always_solve_and_satisfy_kkt() -> None:
             # (the search still has to find a working set that satisfies the KKT conditions)
             ref = solve_enumeration(fn, g, b, sol.xi + 1e-3, compliance=0.05)
             assert np.allclose(sol.xi, ref.xi, atol=1e-6)
+        # the semismooth Newton on the soft-contact equation finds the same solution
+        ss = solve_compliant(fn, g, b, sol.xi + 1e-2, 0.05, tol=1e-11)
+        assert np.allclose(ss.xi, sol.xi, atol=1e-6) and np.allclose(ss.lam, sol.lam, atol=1e-5)

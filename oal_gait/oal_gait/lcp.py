@@ -196,14 +196,15 @@ def solve_enumeration(fn: WrenchFn, g: np.ndarray, b: np.ndarray, xi0: np.ndarra
 def solve_contacts(fn: WrenchFn, g: np.ndarray, b: np.ndarray, xi0: np.ndarray,
                    warm: np.ndarray | None = None, *, compliance: float | np.ndarray = 0.0,
                    tol: float = 1e-10, slack_tol: float = 1e-9, force_tol: float = 1e-9,
-                   max_newton: int = 200) -> ContactSolution:
+                   max_newton: int = 200, fallback: bool = True) -> ContactSolution:
     """Solve the complementarity problem (module doc) by the primal active-set method.
 
     ``fn(xi) -> (W, dW/dxi)`` is the ground wrench; ``g`` (3, m) the contact wrenches;
     ``b`` (m,) the normal velocities from shape change plus gap / dt; ``warm`` (m,) bool
     a starting working set (e.g. the contacts active at the previous step);
     ``compliance`` eps >= 0 (scalar or (m,)) relaxes s >= 0 to s + eps lam >= 0 (soft
-    contacts, see the module doc).
+    contacts, see the module doc); ``fallback`` enables the exhaustive search when the
+    active-set iteration fails.
     """
     xi0 = np.asarray(xi0, dtype=float).reshape(-1)
     g = np.asarray(g, dtype=float).reshape(xi0.size, -1)
@@ -249,6 +250,56 @@ def solve_contacts(fn: WrenchFn, g: np.ndarray, b: np.ndarray, xi0: np.ndarray,
                 break
         else:
             work.append(add)
+    if not fallback:
+        raise ContactSolveError(f"the active-set search did not settle on {m} contacts")
     sol = solve_enumeration(fn, g, b, xi0, compliance=eps, tol=tol, slack_tol=slack_tol,
                             force_tol=force_tol, max_newton=max_newton)
     return ContactSolution(sol.xi, sol.lam, sol.active, solves + sol.iterations, sol.residual, "enumeration")
+
+
+def solve_compliant(fn: WrenchFn, g: np.ndarray, b: np.ndarray, xi0: np.ndarray, compliance: float | np.ndarray,
+                    *, tol: float = 1e-9, max_iter: int = 200) -> ContactSolution:
+    """Soft contacts (eps > 0) by semismooth Newton on xi alone.
+
+    With eps > 0 the complementarity conditions say lam = max(0, -(G^T xi + b)) / eps, so
+    the problem is the single equation F(xi) = W(xi) + G max(0, -(G^T xi + b)) / eps = 0,
+    piecewise smooth, with generalised Jacobian dW - G_A G_A^T / eps over the compressed
+    contacts A. Damped by backtracking on |F|^2. Used when the active-set search cycles.
+    """
+    xi = np.asarray(xi0, dtype=float).reshape(-1).copy()
+    g = np.asarray(g, dtype=float).reshape(xi.size, -1)
+    b = np.asarray(b, dtype=float).reshape(-1)
+    eps = _compliance(compliance, g.shape[1])
+    if np.any(eps <= 0):
+        raise ContactSolveError("solve_compliant needs a compliance > 0 for every contact")
+
+    def resid(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        w, dw = fn(x)
+        lam = np.maximum(0.0, -(g.T @ x + b)) / eps
+        act = lam > 0
+        jac = dw - (g[:, act] / eps[act]) @ g[:, act].T
+        return w + g @ lam, jac, lam
+
+    f, jac, lam = resid(xi)
+    merit = float(f @ f)
+    for it in range(max_iter):
+        if math.sqrt(merit) <= tol:
+            return ContactSolution(xi, lam, lam > 0, it, float(np.max(np.abs(f))), "semismooth")
+        try:
+            step = np.linalg.solve(jac, -f)
+        except np.linalg.LinAlgError:
+            step = np.linalg.lstsq(jac, -f, rcond=None)[0]
+        alpha = 1.0
+        for _ in range(40):
+            xt = xi + alpha * step
+            ft, jt, lt = resid(xt)
+            mt = float(ft @ ft)
+            if np.all(np.abs(xt) < 1e6) and math.isfinite(mt) and mt <= (1.0 - 1e-4 * alpha) * merit:
+                break
+            alpha *= 0.5
+        else:
+            break
+        xi, f, jac, lam, merit = xt, ft, jt, lt, mt
+    if math.sqrt(merit) <= tol:
+        return ContactSolution(xi, lam, lam > 0, max_iter, float(np.max(np.abs(f))), "semismooth")
+    raise ContactSolveError(f"soft-contact Newton stalled at |F| = {math.sqrt(merit):.3g} (tolerance {tol:g})")

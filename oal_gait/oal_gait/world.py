@@ -44,7 +44,7 @@ import numpy as np
 from .arena import Arena
 from .chain import Chain, FrameSpec, element_shape_velocity, link_poses, parse_frame
 from .contacts import ContactSet, find_contacts
-from .lcp import ContactSolution, solve_contacts
+from .lcp import ContactSolution, ContactSolveError, solve_compliant, solve_contacts
 from .rft import CoulombFriction, GroundModel, ViscousDrag, ground_from_name
 from .robot import Robot
 
@@ -134,7 +134,7 @@ class StepResult:
     contact_power: float  # sum lam * (normal velocity of the contact point)
     min_gap: float  # smallest clearance of the candidates at the start of the step (inf if none)
     solver: str  # "none", "active-set" or "enumeration"
-    yielded: bool = False  # a jam was resolved by servo yield at the start of the step
+    yielded: bool = False  # a jam was resolved by servo yield at the end of the step
     r_offset: np.ndarray | None = None  # servo-yield offset of the joint angles after the step
 
     @property
@@ -188,6 +188,7 @@ class World:
         r_init = np.zeros(nj) if r0 is None else self._check(r0, "r0")
         pose = np.asarray(arena.start_pose if start_pose is None else start_pose, dtype=float)
         self.state = WorldState(t=0.0, pose=pose.copy(), r=r_init, r_offset=np.zeros(nj))
+        self._end_contacts: tuple[np.ndarray, np.ndarray, ContactSet] | None = None
         cuts = np.concatenate([[0.0], np.cumsum(self.chain.link_lengths)])
         self._cuts = cuts
         self._marker_link, self._marker_s = self._arc_to_link(np.asarray(robot.marker_s_m, dtype=float))
@@ -251,6 +252,15 @@ class World:
         c, s = math.cos(g[2]), math.sin(g[2])
         return np.stack([g[0] + c * p[:, 0] - s * p[:, 1], g[1] + s * p[:, 0] + c * p[:, 1]], axis=-1)
 
+    def link_poses_at(self, r: np.ndarray, poses: np.ndarray) -> np.ndarray:
+        """(F, L, 3) world link midpoint poses for shapes r (F, J) and body-frame poses (F, 3)."""
+        r = np.asarray(r, dtype=float).reshape(-1, self.chain.n_joints)
+        poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+        lp = link_poses(self.chain, r, self.frame)
+        c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
+        return np.stack([poses[:, 0, None] + c * lp.x - s * lp.y, poses[:, 1, None] + s * lp.x + c * lp.y,
+                         lp.angle + poses[:, 2, None]], axis=-1)
+
     def markers_at(self, r: np.ndarray, poses: np.ndarray) -> np.ndarray:
         """(F, n_markers, 2) world markers for shapes r (F, J) and body-frame poses (F, 3)."""
         r = np.asarray(r, dtype=float).reshape(-1, self.chain.n_joints)
@@ -280,15 +290,14 @@ class World:
         c, s = math.cos(pose[2]), math.sin(pose[2])
         n = np.stack([c * cs.normal[:, 0] + s * cs.normal[:, 1], -s * cs.normal[:, 0] + c * cs.normal[:, 1]],
                      axis=-1)
-        p = self._body_points(r, cs.link_index, cs.s)
-        g = np.stack([n[:, 0], n[:, 1], p[:, 0] * n[:, 1] - p[:, 1] * n[:, 0]])
         speed = float(np.max(np.abs(rdot))) if rdot.size else 0.0
+        h = 1e-6 / speed if speed > 0 else 0.0  # central difference along rdot: O(h^2) exact
+        pts = self._body_points(np.stack([r, r + h * rdot, r - h * rdot]), cs.link_index, cs.s)
+        p = pts[0]
+        g = np.stack([n[:, 0], n[:, 1], p[:, 0] * n[:, 1] - p[:, 1] * n[:, 0]])
         if speed == 0.0:
             return g, np.zeros(len(cs))
-        h = 1e-6 / speed  # central difference of the material points along rdot: O(h^2) exact
-        dp = (self._body_points(r + h * rdot, cs.link_index, cs.s)
-              - self._body_points(r - h * rdot, cs.link_index, cs.s)) / (2.0 * h)
-        return g, np.einsum("ij,ij->i", n, dp)
+        return g, np.einsum("ij,ij->i", n, (pts[1] - pts[2]) / (2.0 * h))
 
     # ----------------------------------------------------------------------- stepping
 
@@ -335,6 +344,31 @@ class World:
             cs = self.contacts(r=r)
         return cs, yielded
 
+    @staticmethod
+    def _robust_solve(terms: GroundTerms, g: np.ndarray, b: np.ndarray, xi0: np.ndarray,
+                      warm: np.ndarray | None, eps: float, fscale: float) -> ContactSolution:
+        """The contact solve: the active-set method (from the warm and the viscous start
+        points), then semismooth Newton on the soft-contact equation, then exhaustive search
+        (dry friction's regularised kink can stall one Newton run; another gets through)."""
+        last: Exception | None = None
+        for start in (xi0, terms.viscous_guess()):
+            try:
+                return solve_contacts(terms.wrench, g, b, start, warm, compliance=eps, tol=1e-9 * fscale,
+                                      fallback=False)
+            except ContactSolveError as exc:
+                last = exc
+        if eps > 0 and g.shape[1]:
+            for start in (xi0, terms.viscous_guess()):
+                try:
+                    return solve_compliant(terms.wrench, g, b, start, eps, tol=1e-7 * fscale)
+                except ContactSolveError as exc:
+                    last = exc
+        if g.shape[1] <= 8:
+            return solve_contacts(terms.wrench, g, b, terms.viscous_guess(), warm, compliance=eps,
+                                  tol=1e-7 * fscale)
+        assert last is not None
+        raise last
+
     def step(self, r: np.ndarray, rdot: np.ndarray, dt: float, r_start: np.ndarray | None = None
              ) -> StepResult:
         """Advance dt seconds with the commanded joint angles r moving at rates rdot.
@@ -343,8 +377,9 @@ class World:
         (default r); the body velocity is solved at (r, rdot). Passing the start-of-step
         shape as ``r_start`` and the mid-step r, rdot gives the exponential-midpoint rule.
         The body's actual shape is the command plus ``state.r_offset`` (servo yield, see
-        :meth:`_yield`); after the step it is ``r_start + rdot dt`` plus the relaxed offset
-        (callers with measured servo angles simply pass the next reading).
+        :meth:`_yield`, applied at the end of the step so that every state leaves the
+        obstacles within ``penetration_tol``); after the step it is ``r_start + rdot dt`` plus
+        the offset (callers with measured servo angles simply pass the next reading).
         """
         r = self._check(r, "r")
         rdot = self._check(rdot, "rdot")
@@ -352,13 +387,19 @@ class World:
         if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
             raise WorldError(f"dt must be a finite number of seconds > 0, got {dt!r}")
         st = self.state
-        cs, yielded = self._yield(r0 + st.r_offset)
+        cached = self._end_contacts
+        if (cached is not None and np.array_equal(cached[0], st.pose)
+                and float(np.max(np.abs(cached[1] - r0 - st.r_offset))) < 1e-4):
+            # the previous step ended in this configuration (up to the midpoint rule's O(dt^3)
+            # shape difference, micrometres of gap): reuse its contacts
+            cs = cached[2]
+        else:
+            cs = self.contacts(r=r0 + st.r_offset)
         off = st.r_offset
         relax = -off / self.relax_s if self.relax_s > 0 else np.zeros_like(off)
         ra, rda = r + off, rdot + relax
         ground = self.ground
         terms = GroundTerms(self.chain, ground, ra, rda, self.frame)
-        fn = terms.wrench
         m = len(cs)
         fscale = self.chain.body_length * float(np.max(ground.coefficients))
         xi0 = st.xi if np.any(st.xi != 0) else terms.viscous_guess()
@@ -366,20 +407,21 @@ class World:
             g, u = self._contact_terms(cs, ra, rda, st.pose)
             keys = list(zip(cs.kind.tolist(), cs.obstacle.tolist(), cs.link_index.tolist(), strict=True))
             warm = np.array([st.warm.get(k, False) for k in keys], dtype=bool)
-            sol: ContactSolution = solve_contacts(fn, g, u + cs.gap / dt, xi0, warm,
-                                                  compliance=self.compliance / dt, tol=1e-9 * fscale)
+            sol = self._robust_solve(terms, g, u + cs.gap / dt, xi0, warm, self.compliance / dt, fscale)
             xi, lam, active, method = sol.xi, sol.lam, sol.active, sol.method
             st.warm = {k: bool(a) for k, a in zip(keys, active, strict=True) if a}
             contact_power = float(lam @ (g.T @ xi + u))
         else:
-            sol1 = solve_contacts(fn, np.zeros((3, 0)), np.zeros(0), xi0, tol=1e-9 * fscale)
+            sol1 = self._robust_solve(terms, np.zeros((3, 0)), np.zeros(0), xi0, None, 0.0, fscale)
             xi, lam, active, method = sol1.xi, np.zeros(0), np.zeros(0, dtype=bool), "none"
             st.warm = {}
             contact_power = 0.0
         ground_power = terms.power(xi)
         st.pose = compose(st.pose, se2_exp(xi, dt))
         st.r_offset = off + relax * dt
+        cs_end, yielded = self._yield(r0 + rdot * dt + st.r_offset)
         st.r = r0 + rdot * dt + st.r_offset
+        self._end_contacts = (st.pose.copy(), st.r.copy(), cs_end)
         st.t += dt
         st.xi = xi
         return StepResult(
@@ -474,11 +516,89 @@ class TrialRecord:
             out[k] = [c * d[0] + s * d[1], -s * d[0] + c * d[1], b[2] - a[2]]
         return out
 
-    def contact_fraction(self) -> float:
-        """Fraction of the gait cycles' time with at least one force-carrying contact."""
+    def contact_time_fraction(self) -> float:
+        """Fraction of the gait cycles' time with at least one force-carrying post contact."""
         run = self.t[:-1] >= -1e-12
-        touching = np.array([c["force"].size > 0 for c in self.contacts])
+        touching = np.array([bool(np.any(c["kind"] == 0)) for c in self.contacts])
         return float(touching[run].mean()) if run.any() else 0.0
+
+    def forward_axis(self) -> np.ndarray:
+        """Unit circular mean of the body heading over the gait cycles (as oal_tracking.metrics)."""
+        h = self.pose[self.t >= -1e-12, 2]
+        v = np.array([np.cos(h).mean(), np.sin(h).mean()])
+        return v / max(float(np.hypot(*v)), 1e-300)
+
+    def post_contact_intervals(self) -> list[tuple[int, int, int]]:
+        """(post, first step, last step) of every run of steps in which a post carries force.
+
+        Only runs inside the gait cycles (t >= 0) count; a run still open at the end is kept.
+        """
+        start = int(np.searchsorted(self.t[:-1], -1e-12))
+        open_: dict[int, int] = {}
+        last: dict[int, int] = {}
+        out: list[tuple[int, int, int]] = []
+        for k in range(start, len(self.contacts)):
+            c = self.contacts[k]
+            now = set(int(o) for o in c["obstacle"][c["kind"] == 0])
+            for p in now:
+                if p not in open_:
+                    open_[p] = k
+                last[p] = k
+            for p in [q for q in open_ if q not in now]:
+                out.append((p, open_.pop(p), last[p]))
+        out.extend((p, k0, last[p]) for p, k0 in open_.items())
+        return sorted(out, key=lambda x: x[1])
+
+    def contact_fraction(self) -> float:
+        """tau / T: mean duration of the post-contact intervals over the period (paper Sec. Results C)."""
+        iv = self.post_contact_intervals()
+        if not iv:
+            return 0.0
+        dt = float(self.t[1] - self.t[0])
+        return float(np.mean([(k1 - k0 + 1) * dt for _, k0, k1 in iv]) / self.period_s)
+
+    def attack_angles(self) -> np.ndarray:
+        """Acute angle (rad) between the head link axis and the forward axis at the end of each contact.
+
+        The definition of oal_tracking.metrics (there from the midline markers), here from the
+        exact contacts and link poses: one value per post-contact interval.
+        """
+        f = self.forward_axis()
+        ref = math.atan2(f[1], f[0])
+        out = []
+        for _, _k0, k1 in self.post_contact_intervals():
+            d = abs((self.links[k1, 0, 2] - ref + math.pi) % (2 * math.pi) - math.pi)
+            out.append(min(d, math.pi - d))
+        return np.asarray(out)
+
+    def summary(self, body_length: float) -> dict[str, object]:
+        """Numbers of the trial (displacements in BL)."""
+        d = self.displacement_per_cycle()
+        f = self.forward_axis()
+        net = self.pose[-1, :2] - self.pose[self.cycle_start_index(0), :2]
+        forces = np.concatenate([c["force"] for c in self.contacts]) if self.contacts else np.zeros(0)
+        aa = self.attack_angles()
+        finite = self.min_gap[np.isfinite(self.min_gap)]
+        return {
+            "cycles": self.cycles,
+            "period_s": self.period_s,
+            "ramp_s": self.ramp_s,
+            "frame": self.frame,
+            "steps": len(self.contacts),
+            "displacement_per_cycle_bl": (d[:, 0] / body_length).tolist(),
+            "lateral_per_cycle_bl": (d[:, 1] / body_length).tolist(),
+            "rotation_per_cycle_rad": d[:, 2].tolist(),
+            "forward_displacement_bl": float(net @ f / body_length),
+            "mean_displacement_per_cycle_bl": float(d[:, 0].mean() / body_length),
+            "contact_time_fraction": self.contact_time_fraction(),
+            "contact_fraction_tau_over_T": self.contact_fraction(),
+            "post_contacts": len(self.post_contact_intervals()),
+            "attack_angle_mean_rad": float(aa.mean()) if aa.size else None,
+            "max_contact_force": float(forces.max()) if forces.size else 0.0,
+            "min_clearance_m": float(finite.min()) if finite.size else None,
+            "max_ground_power": float(self.ground_power.max()) if self.ground_power.size else 0.0,
+            "solver_steps": dict(self.solver_counts),
+        }
 
 
 def simulate_gait(world: World, drive: ShapeDrive, cycles: int, steps_per_cycle: int = 200,
@@ -498,11 +618,10 @@ def simulate_gait(world: World, drive: ShapeDrive, cycles: int, steps_per_cycle:
     world.set_shape(r_nodes[0])
     world.state.t = float(times[0])
     poses = np.zeros((n + 1, 3))
-    links = np.zeros((n + 1, world.chain.n_links, 3))
     xis = np.zeros((n, 3))
     power = np.zeros(n)
     gaps = np.full(n + 1, np.inf)
-    poses[0], links[0] = world.state.pose, world.link_poses()
+    poses[0] = world.state.pose
     if exact_clearance:
         gaps[0] = world.min_clearance()
     contacts: list[dict[str, np.ndarray]] = []
@@ -514,7 +633,7 @@ def simulate_gait(world: World, drive: ShapeDrive, cycles: int, steps_per_cycle:
         # the step's contact geometry is the start state's; its velocity the midpoint's
         res = world.step(r_mid[k], rd_mid[k], dt, r_start=r_nodes[k])
         world.set_shape(r_nodes[k + 1])
-        poses[k + 1], links[k + 1] = world.state.pose, world.link_poses()
+        poses[k + 1] = world.state.pose
         offsets[k + 1] = world.state.r_offset
         yielded += int(res.yielded)
         xis[k], power[k] = res.xi, res.ground_power
@@ -528,6 +647,7 @@ def simulate_gait(world: World, drive: ShapeDrive, cycles: int, steps_per_cycle:
     # markers at the mocap rate: exact shape of the drive, pose interpolated between steps
     mt = np.arange(math.ceil(times[0] * mocap_hz - 1e-9), math.floor(times[-1] * mocap_hz + 1e-9) + 1) / mocap_hz
     mpose = np.stack([np.interp(mt, times, poses[:, i]) for i in range(3)], axis=-1)
+    links = world.link_poses_at(r_nodes + offsets, poses)
     moff = np.stack([np.interp(mt, times, offsets[:, j]) for j in range(offsets.shape[1])], axis=-1)
     markers = world.markers_at(drive.angles(mt) + moff, mpose)
     counts["yield"] = yielded

@@ -1,0 +1,161 @@
+"""The simulator core against the geometric engine: free ground, the single-post model, invariants."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from oal_gait.arena import load_arena, parse_arena
+from oal_gait.balance import ground_wrench, solve_body_velocity
+from oal_gait.chain import Chain, link_segments, world_frame_pose
+from oal_gait.connection import Model
+from oal_gait.contacts import find_contacts
+from oal_gait.gaitlib import find_gait
+from oal_gait.modes import serpenoid_basis
+from oal_gait.reconstruction import GaitPath, reconstruct
+from oal_gait.rft import CoulombFriction, ViscousDrag
+from oal_gait.robot import load_robot
+from oal_gait.world import GroundTerms, ShapeDrive, World, WorldError, simulate_gait
+
+ROBOT = load_robot()
+BL = ROBOT.body_length_m
+CHAIN = Chain.from_robot(ROBOT)
+
+
+@pytest.mark.parametrize("ground", [CoulombFriction(1.0, 1.5), ViscousDrag(1.0, 3.0)])
+def test_ground_terms_equal_the_balance_module(ground) -> None:
+    rng = np.random.default_rng(1)
+    for frame in ("com-mean", "link:1", "link:4"):
+        r, rd, xi = rng.normal(size=6) * 0.5, rng.normal(size=6), rng.normal(size=3) * 0.1
+        w, dw = GroundTerms(CHAIN, ground, r, rd, frame).wrench(xi)
+        w2, dw2 = ground_wrench(CHAIN, ground, r, rd, xi, frame)
+        assert np.allclose(w, w2, atol=1e-13) and np.allclose(dw, dw2, atol=1e-12)
+
+
+@pytest.mark.parametrize("ground", ["coulomb", "viscous"])
+def test_free_ground_equals_exact_reconstruction(ground) -> None:
+    amp, phi = 0.7, math.pi / 4
+    fs = 0.5
+    from oal_gait.gaitlib import parse_gait
+
+    gait = parse_gait({"name": "g", "description": "", "source": {"kind": "template", "detail": ""},
+                       "n_yaw_joints": 6, "fs": fs,
+                       "shape": {"template": {"family": "ellipse", "amplitude": amp, "phi": phi}}}, "test")
+    ev = gait.evaluator()
+    period = 2.0
+    arena = load_arena("free", ROBOT)
+    gm = CoulombFriction() if ground == "coulomb" else ViscousDrag(1.0, 3.0)
+    world = World(ROBOT, arena, gm, r0=ev.joint_angles(0.0), start_pose=(0.0, 0.0, 0.0))
+    rec = simulate_gait(world, ShapeDrive(ev, period), cycles=1, steps_per_cycle=400)
+    model = Model(CHAIN, serpenoid_basis(6, fs), gm, "com-mean")
+    exact = reconstruct(model, GaitPath.ellipse(amp, phi), n_steps=400, velocity="direct").displacement
+    assert abs(exact[0]) > 1e-3  # a gait that does move
+    assert np.allclose(rec.pose[-1], exact, atol=2e-5 * BL + 1e-6)
+
+
+def _post_left_of_link(r: np.ndarray, i0: int, radius: float, pose=(0.0, 0.0, 0.0)) -> np.ndarray:
+    head, tail = link_segments(CHAIN, r, "com-mean", np.asarray(pose, dtype=float))
+    mid = 0.5 * (head[i0 - 1] + tail[i0 - 1])
+    u = head[i0 - 1] - tail[i0 - 1]
+    left = np.array([-u[1], u[0]]) / np.hypot(*u)
+    return mid + left * (0.5 * ROBOT.width_m + radius)
+
+
+@pytest.mark.parametrize("i0", [1, 2, 3])
+def test_single_post_reproduces_the_contact_constrained_connection(i0: int) -> None:
+    """Paper's V1 (Eq. 7): held on a post at link i0, xi = solve_body_velocity(frame link:i0, fixed y)."""
+    rng = np.random.default_rng(i0)
+    ground = CoulombFriction()
+    held = released = 0
+    for _ in range(40):
+        r = rng.uniform(-0.6, 0.6, 6)
+        rd = rng.normal(size=6)
+        radius = 0.01
+        post = _post_left_of_link(r, i0, radius)
+        arena = parse_arena({"units": "m", "posts": {"radius": radius, "centers": [post.tolist()]}})
+        head, tail = link_segments(CHAIN, r, "com-mean", np.zeros(3))
+        cs = find_contacts(head, tail, 0.5 * ROBOT.width_m, arena.posts, radius, arena.walls, margin=np.inf)
+        others = cs.gap[cs.link_index != i0 - 1]
+        if others.size and others.min() < 0.003:
+            continue  # another link near the post: not the single-contact situation
+        # the body frame (link i0) where the com-mean layout above placed it
+        pose = world_frame_pose(CHAIN, r, np.zeros(3), "com-mean", f"link:{i0}")
+        world = World(ROBOT, arena, ground, r0=r, frame=f"link:{i0}", compliance_m=0.0,
+                      start_pose=tuple(pose))
+        res = world.step(r, rd, 1e-4)
+        free = solve_body_velocity(CHAIN, ground, r, rd, frame=f"link:{i0}")
+        cons = solve_body_velocity(CHAIN, ground, r, rd, frame=f"link:{i0}", fixed=("y",))
+        if free.xi[1] > 0:  # would move into the post on its left: contact held
+            held += 1
+            assert res.force.max() > 0
+            assert np.allclose(res.xi, cons.xi, atol=1e-7)
+            # the post pushes the robot to its right: reaction along -y of the link frame
+            assert cons.reaction[0] < 0
+            assert res.force.max() == pytest.approx(-cons.reaction[0], rel=1e-6)
+        else:  # moves away: the contact releases and the body is free
+            released += 1
+            assert np.all(res.force == 0)
+            assert np.allclose(res.xi, free.xi, atol=1e-7)
+    assert held >= 5 and released >= 5
+
+
+def test_walls_trial_invariants() -> None:
+    """No penetration beyond the stated tolerance, compressive forces, ground dissipates."""
+    ev = find_gait("travelling_wave").evaluator()
+    arena = load_arena("parallel_walls", ROBOT)
+    world = World(ROBOT, arena, "coulomb")
+    rec = simulate_gait(world, ShapeDrive(ev, 2.0, amplitude_scale=0.6, ramp_s=0.5), cycles=1, steps_per_cycle=120)
+    forces = np.concatenate([c["force"] for c in rec.contacts])
+    assert forces.size > 50 and np.all(forces > 0)
+    fmax = forces.max()
+    # soft-contact depth c * force, plus the servo-yield tolerance
+    assert rec.min_gap.min() >= -(world.compliance * fmax + world.penetration_tol)
+    assert np.all(rec.ground_power <= 0)
+    assert np.mean([c["force"].size > 0 for c in rec.contacts]) > 0.5
+    assert all(np.all(c["kind"] == 1) for c in rec.contacts)  # walls only
+    # the walls hold the body between them: every link midpoint stays inside
+    assert np.all(np.abs(rec.links[..., 1]) < 0.15 * BL)
+
+
+def test_single_post_trial_touches_and_stays_out() -> None:
+    ev = find_gait("sparse_ellipse").evaluator()
+    arena = load_arena("single_post", ROBOT)
+    world = World(ROBOT, arena, "coulomb")
+    rec = simulate_gait(world, ShapeDrive(ev, 2.0, ramp_s=0.5), cycles=1, steps_per_cycle=120)
+    touched = [c for c in rec.contacts if c["force"].size]
+    assert touched, "the head should reach the post"
+    assert all(np.all(c["obstacle"] == 0) for c in touched)
+    assert rec.min_gap.min() >= -1e-3
+    assert np.all(rec.ground_power <= 0)
+
+
+def test_markers_lie_on_the_midline_at_their_arc_length() -> None:
+    rng = np.random.default_rng(4)
+    world = World(ROBOT, load_arena("free", ROBOT), "coulomb", r0=rng.uniform(-0.5, 0.5, 6),
+                  start_pose=(0.3, -0.2, 0.7))
+    m = world.markers()
+    head, tail = world.world_segments()
+    pts = np.concatenate([head, tail[-1:]])  # head tip, joints, tail tip
+    arc = np.concatenate([[0.0], np.cumsum(CHAIN.link_lengths)])
+    for k, s in enumerate(ROBOT.marker_s_m):
+        x = np.interp(s, arc, pts[:, 0])
+        y = np.interp(s, arc, pts[:, 1])
+        assert m[k] == pytest.approx([x, y], abs=1e-12)
+    assert m.shape == (8, 2)
+
+
+def test_world_input_errors() -> None:
+    arena = load_arena("single_post", ROBOT)
+    with pytest.raises(WorldError, match="need 6 yaw joint values"):
+        World(ROBOT, arena, "coulomb", r0=np.zeros(5))
+    world = World(ROBOT, arena, "coulomb")
+    with pytest.raises(WorldError, match="dt must be a finite number"):
+        world.step(np.zeros(6), np.zeros(6), 0.0)
+    with pytest.raises(WorldError, match="contains NaN"):
+        world.step(np.full(6, np.nan), np.zeros(6), 0.01)
+    with pytest.raises(WorldError, match="inside an obstacle"):
+        World(ROBOT, arena, "coulomb", start_pose=(arena.posts[0, 0] - 0.3 * BL, arena.posts[0, 1], 0.0))
+    with pytest.raises(WorldError, match="ground must be"):
+        World(ROBOT, arena, 3.0)  # type: ignore[arg-type]
