@@ -6,9 +6,12 @@ Usage: .venv/bin/python benchmarks/bench_mocap.py [--seconds 60] [--rates 120,36
    8 labeled markers, one rigid body) for NatNet 4.1 (and 3.0), against Motive's 360 FPS.
 2. End to end: the installed mocap_bridge executable (ros2_ws, `make ws`) streams from the
    in-process simulator (NatNet 4.1, unicast) for --seconds at each rate. Latency is from
-   the simulator's transmit (wall clock read with the transmit ticks) to the arrival of
-   mocap/midline in this process (so it includes the bridge and one DDS hop); frames lost are
-   frames sent after the first one published that never came out of the bridge.
+   the simulator's transmit (wall clock read with the transmit ticks) to the bridge's publish
+   (the DDS source timestamp of each mocap/midline sample); "sub" is to its arrival in this
+   Python subscriber (which adds the rclpy executor's own queueing); frames lost are
+   frames sent after the first one published that never reached the subscriber; the bridge's
+   own diagnostics add its frame-number gap count (frames it never received) and the number
+   it published in total (including the warm-up).
 """
 
 from __future__ import annotations
@@ -69,9 +72,16 @@ def bench_stream(rate: float, seconds: float) -> dict[str, float]:
     node = rclpy.create_node("bench_mocap", context=ctx)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
-    got: list[tuple[int, int]] = []
+    got: list[tuple[int, int, int]] = []  # (bridge publish ns (DDS source timestamp), receive ns, frame)
+    diags: list[dict[str, str]] = []
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    node.create_subscription(DiagnosticArray, "diagnostics",
+                             lambda a: diags.extend({kv.key: kv.value for kv in s.values} for s in a.status
+                                                    if s.name == "mocap_bridge: natnet"), 10)
     node.create_subscription(PointCloud2, "mocap/midline",
-                             lambda m: got.append((time.time_ns(), unpack_midline(m).frame_number)),
+                             lambda m, info: got.append((info["source_timestamp"], time.time_ns(),
+                                                         unpack_midline(m).frame_number)),
                              QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
     server = NatNetServer(ServerConfig(version="4.1", rate_hz=rate), ScriptedSerpenoid()).start()
     exe = installed_executable("oal_tracking", "mocap_bridge")
@@ -99,14 +109,18 @@ def bench_stream(rate: float, seconds: float) -> dict[str, float]:
         node.destroy_node()
         rclpy.shutdown(context=ctx)
     by_number = {s.frame_number: s for s in server.log}
-    first = got[0][1]
+    first = got[0][2]
     sent = [s for s in server.log[:stop_at] if s.sent and s.frame_number >= first]
-    received = {fn for _, fn in got}
-    lat = np.array([(t - by_number[fn].transmit_wall_ns) * 1e-6 for t, fn in got if fn in by_number])
+    received = {fn for _, _, fn in got}
+    lat = np.array([(t - by_number[fn].transmit_wall_ns) * 1e-6 for t, _, fn in got if fn in by_number])
+    sub = np.array([(t - by_number[fn].transmit_wall_ns) * 1e-6 for _, t, fn in got if fn in by_number])
     return {"rate": rate, "sent": len(sent), "published": len([s for s in sent if s.frame_number in received]),
             "lost": sum(1 for s in sent if s.frame_number not in received),
             "p50_ms": float(np.percentile(lat, 50)), "p99_ms": float(np.percentile(lat, 99)),
-            "max_ms": float(lat.max())}
+            "max_ms": float(lat.max()), "sub_p50_ms": float(np.percentile(sub, 50)),
+            "sub_p99_ms": float(np.percentile(sub, 99)),
+            "bridge_dropped": int(diags[-1]["dropped"]) if diags else -1,
+            "bridge_published": int(diags[-1]["frames_published"]) if diags else -1}
 
 
 def main(argv: list[str]) -> int:
@@ -122,12 +136,13 @@ def main(argv: list[str]) -> int:
     if args.decode_only:
         return 0
     print(f"\nSimulator -> installed mocap_bridge -> subscriber, NatNet 4.1 unicast, {args.seconds:g} s per rate")
-    print(f"{'rate Hz':>8} {'sent':>7} {'published':>10} {'lost':>6} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8}"
-          f" {'frame period ms':>16}")
+    print(f"{'rate Hz':>8} {'sent':>7} {'received':>9} {'lost':>6} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8}"
+          f" {'frame period ms':>16} {'bridge: gaps':>13} {'published (total)':>18} {'sub p50/p99 ms':>16}")
     for rate in (float(r) for r in args.rates.split(",")):
         r = bench_stream(rate, args.seconds)
         print(f"{r['rate']:8.0f} {r['sent']:7d} {r['published']:10d} {r['lost']:6d} {r['p50_ms']:8.2f} "
-              f"{r['p99_ms']:8.2f} {r['max_ms']:8.2f} {1000 / rate:16.2f}", flush=True)
+              f"{r['p99_ms']:8.2f} {r['max_ms']:8.2f} {1000 / rate:16.2f} {r['bridge_dropped']:13d} "
+              f"{r['bridge_published']:18d} {r['sub_p50_ms']:8.1f}/{r['sub_p99_ms']:<7.1f}", flush=True)
     return 0
 
 

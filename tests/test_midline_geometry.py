@@ -149,3 +149,27 @@ def test_continuity_assignment_is_the_minimum_displacement_one():
         best = min(permutations(range(4)), key=lambda pm: sum(cost[i, pm[i]] for i in range(4)))
         got = sum(cost[i, o.indices[i]] for i in range(4))
         assert got == pytest.approx(sum(cost[i, best[i]] for i in range(4)), abs=1e-12)
+
+
+def test_labeled_marker_reappearing_far_away_keeps_its_label():
+    tr = MarkerTracker(S, max_jump_m=0.04)
+    p = markers_of(np.zeros(6))
+    tr.order(p, trusted=True)
+    hidden = np.ones(8, bool)
+    hidden[4] = False
+    moved = markers_of(np.zeros(6), (0.2, 0.0, 0.0))  # the body slid 0.2 m while marker 4 was hidden
+    for k in range(1, 11):
+        step = markers_of(np.zeros(6), (0.02 * k, 0.0, 0.0))
+        o = tr.order(step, hidden, trusted=True)
+        assert o.indices[4] == -1 and (o.indices[hidden] == np.flatnonzero(hidden)).all()
+    o = tr.order(moved, trusted=True)
+    assert o.indices.tolist() == list(range(8))
+    # Unlabeled: the single left-over point goes to the single empty slot.
+    tr = MarkerTracker(S, max_jump_m=0.04)
+    tr.order(p)
+    for k in range(1, 11):
+        tr.order(markers_of(np.zeros(6), (0.02 * k, 0.0, 0.0))[hidden])
+    o = tr.order(moved[::-1])
+    pos, ok = tr.apply(moved[::-1], o)
+    assert ok.all()
+    np.testing.assert_allclose(pos, moved)

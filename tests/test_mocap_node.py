@@ -72,8 +72,9 @@ def _run_bridge(ros, tmp_path, cfg: ServerConfig, want: int = 200, timeout: floa
             ok = spin_until(ex, lambda: len(clouds) >= want, timeout)
             assert ok, f"only {len(clouds)} clouds within {timeout} s"
             server.stop()
-            n = len(clouds)
-            spin_until(ex, lambda: any(_diag(d)["frames_published"] == str(n) for d in diags), 3.0)
+            # Let the bridge publish what it still holds, and one more diagnostics message.
+            n_diag = len(diags)
+            spin_until(ex, lambda: len(diags) >= n_diag + 3, 5.0)
             proc.send_signal(signal.SIGINT)
             out, _ = proc.communicate(timeout=10)
             assert proc.returncode == 0, out
@@ -132,7 +133,9 @@ def test_installed_bridge_with_params_file_faults_and_diagnostics(ros, tmp_path)
     d = _diag(diags[-1])
     assert d["connected"] == "true" and d["server"] == "Motive NatNet 4.1"
     assert int(d["dropped"]) >= dropped_between
-    assert int(d["frames_published"]) == len(clouds) and int(d["malformed"]) == 0
+    # Frames published before this subscriber was matched by discovery are not seen here.
+    assert int(d["frames_published"]) == int(d["frames_received"]) >= len(clouds)
+    assert int(d["malformed"]) == 0
     assert any(int(_diag(a).get("occluded_marker_frames_total", "0")) > 0 for a in diags)
     assert float(d["latency_motive_ms"]) == pytest.approx(4.0, abs=0.01)
 

@@ -107,7 +107,7 @@ class MidlineExtractor:
             if pos.shape[0] != n:
                 return nan3, np.zeros(n, bool), np.full(n, -1), np.full(n, np.nan), True, \
                     f"marker set {cfg.marker_set!r} has {pos.shape[0]} markers, expected {n}"
-            seen = np.all(np.isfinite(pos), axis=1) & np.any(pos != 0.0, axis=1)
+            seen = np.isfinite(pos).all(axis=1) & np.any(pos != 0.0, axis=1)
             ids = np.full(n, -1)
             res = np.full(n, np.nan)
             if len(lm):
@@ -132,7 +132,7 @@ class MidlineExtractor:
         pos = np.concatenate([lm.positions[unl].astype(float), frame.unlabeled_markers.astype(float)])
         ids = np.concatenate([lm.ids[unl], np.full(len(frame.unlabeled_markers), -1)])
         res = np.concatenate([lm.residuals[unl], np.full(len(frame.unlabeled_markers), np.nan)])
-        return pos, np.all(np.isfinite(pos), axis=1), ids, res, False, ""
+        return pos, np.isfinite(pos).all(axis=1), ids, res, False, ""
 
     def extract(self, frame: nn.Frame) -> MidlineResult:
         cfg = self.config

@@ -51,7 +51,7 @@ def _check_points(points: np.ndarray, valid: np.ndarray | None) -> tuple[np.ndar
     p = np.asarray(points, dtype=float)
     if p.ndim != 2 or p.shape[1] != 3:
         raise MidlineError(f"points must have shape (M, 3), got {p.shape}")
-    ok = np.all(np.isfinite(p), axis=1)
+    ok = np.isfinite(p).all(axis=1)
     if valid is not None:
         v = np.asarray(valid, dtype=bool).reshape(-1)
         if v.shape != (p.shape[0],):
@@ -100,37 +100,50 @@ def chain_order(points: np.ndarray, head_direction: np.ndarray, spacing_m: np.nd
     return Ordering(idx, True, reordered=not np.array_equal(idx, np.arange(n)))
 
 
-def continuity_order(points: np.ndarray, valid: np.ndarray | None, previous: np.ndarray,
-                     max_jump_m: float) -> Ordering:
-    """Assign points to slots by minimum total displacement from ``previous`` (N, 3; NaN = unknown)."""
-    p, ok = _check_points(points, valid)
-    prev = np.asarray(previous, dtype=float)
-    n = prev.shape[0]
-    known = np.all(np.isfinite(prev), axis=1)
-    cand = np.flatnonzero(ok)
-    idx = np.full(n, -1)
-    if not np.any(known):
-        return Ordering(idx, False, "no previous marker positions to follow")
-    if cand.size == 0:
-        return Ordering(idx, True)
-    slots = np.flatnonzero(known)
+def _assign(p: np.ndarray, cand: np.ndarray, prev: np.ndarray, slots: np.ndarray, idx: np.ndarray,
+            max_jump_m: float) -> None:
+    """Minimum-displacement assignment of points ``cand`` to ``slots`` (xy), gated; writes ``idx``."""
+    if slots.size == 0 or cand.size == 0:
+        return
     diff = prev[slots][:, None, :2] - p[cand][None, :, :2]
     cost = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
     near_c = cost.argmin(axis=1)
     near_r = cost.argmin(axis=0)
     rows_i = np.arange(slots.size)
-    if (slots.size <= cand.size and np.all(near_r[near_c] == rows_i)
-            and np.all(cost[rows_i, near_c] <= max_jump_m)):
-        # Every known slot's nearest point has that slot as its nearest too, within the gate:
-        # that mutual matching is the minimum-displacement assignment (the common case).
+    if (slots.size <= cand.size and (near_r[near_c] == rows_i).all()
+            and (cost[rows_i, near_c] <= max_jump_m).all()):
+        # Every slot's nearest point has that slot as its nearest too, within the gate: that
+        # mutual matching is the minimum-displacement assignment (the common case).
         idx[slots] = cand[near_c]
-    else:
-        big = 1e6
-        gated = np.where(cost <= max_jump_m, cost, big)
-        rows, cols = linear_sum_assignment(gated)
-        keep = gated[rows, cols] < big
-        idx[slots[rows[keep]]] = cand[cols[keep]]
-    return Ordering(idx, True, reordered=bool(np.any((idx >= 0) & (idx != np.arange(n)))))
+        return
+    big = 1e6
+    gated = np.where(cost <= max_jump_m, cost, big)
+    rows, cols = linear_sum_assignment(gated)
+    keep = gated[rows, cols] < big
+    idx[slots[rows[keep]]] = cand[cols[keep]]
+
+
+def continuity_order(points: np.ndarray, valid: np.ndarray | None, previous: np.ndarray,
+                     max_jump_m: float, age: np.ndarray | None = None) -> Ordering:
+    """Assign points to slots by minimum total displacement from ``previous`` (N, 3; NaN = unknown).
+
+    ``age`` (N,): frames since each slot was last seen. Slots seen in the previous frame
+    (age <= 1) are matched first; slots seen longer ago only get the points left over, so a
+    stale position never takes a marker from a slot that is being followed.
+    """
+    p, ok = _check_points(points, valid)
+    prev = np.asarray(previous, dtype=float)
+    n = prev.shape[0]
+    known = np.isfinite(prev).all(axis=1)
+    cand = np.flatnonzero(ok)
+    idx = np.full(n, -1)
+    if not known.any():
+        return Ordering(idx, False, "no previous marker positions to follow")
+    fresh = known if age is None else known & (np.asarray(age) <= 1)
+    _assign(p, cand, prev, np.flatnonzero(fresh), idx, max_jump_m)
+    left = cand[~np.isin(cand, idx)]
+    _assign(p, left, prev, np.flatnonzero(known & ~fresh), idx, max_jump_m)
+    return Ordering(idx, True, reordered=bool(((idx >= 0) & (idx != np.arange(n))).any()))
 
 
 class MarkerTracker:
@@ -148,9 +161,11 @@ class MarkerTracker:
         self.max_jump_m = float(max_jump_m)
         self.head_direction = np.asarray(head_direction, dtype=float)
         self.last = np.full((s.size, 3), np.nan)
+        self.age = np.zeros(s.size, dtype=np.int64)  # frames since each slot was seen
 
     def reset(self) -> None:
         self.last[:] = np.nan
+        self.age[:] = 0
 
     def order(self, points: np.ndarray, valid: np.ndarray | None = None, trusted: bool = False) -> Ordering:
         """Order ``points`` into the slots.
@@ -162,7 +177,7 @@ class MarkerTracker:
         n = self.s.size
         if trusted and p.shape[0] != n:
             raise MidlineError(f"trusted order needs exactly {n} points, got {p.shape[0]}")
-        if not np.any(np.all(np.isfinite(self.last), axis=1)):
+        if not np.isfinite(self.last).all(axis=1).any():
             if trusted:
                 res = Ordering(np.where(ok, np.arange(n), -1), True)
             else:
@@ -170,27 +185,29 @@ class MarkerTracker:
                 if res.ok:
                     res = Ordering(np.flatnonzero(ok)[res.indices], True, reordered=res.reordered)
         else:
-            res = continuity_order(p, ok, self.last, self.max_jump_m)
+            res = continuity_order(p, ok, self.last, self.max_jump_m, self.age + 1)
             if trusted and res.ok:
-                # A labeled marker that continuity could not place keeps its label when its
-                # own slot is still free (e.g. it reappears after an occlusion).
+                # A labeled marker that continuity did not place (it reappears after an
+                # occlusion, maybe far from where it was last seen) keeps its label when no
+                # other slot took it.
                 idx = res.indices.copy()
-                used = set(idx[idx >= 0].tolist())
-                for k in range(n):
-                    if idx[k] < 0 and ok[k] and k not in used and not np.all(np.isfinite(self.last[k])):
-                        idx[k] = k
-                res = Ordering(idx, True, reordered=bool(np.any((idx >= 0) & (idx != np.arange(n)))))
+                slots = np.arange(n)
+                free = (idx < 0) & ok & ~np.isin(slots, idx)
+                idx[free] = slots[free]
+                res = Ordering(idx, True, reordered=bool(((idx >= 0) & (idx != slots)).any()))
             elif not trusted and res.ok:
-                # Markers not seen for a while are re-acquired when exactly one point is left over.
+                # A marker not placed by continuity is re-acquired when exactly one point is left over.
                 idx = res.indices.copy()
-                unused = sorted(set(np.flatnonzero(ok).tolist()) - set(idx[idx >= 0].tolist()))
-                empty = np.flatnonzero((idx < 0) & ~np.all(np.isfinite(self.last), axis=1))
-                if len(unused) == 1 and empty.size == 1:
+                unused = np.flatnonzero(ok & ~np.isin(np.arange(p.shape[0]), idx))
+                empty = np.flatnonzero(idx < 0)
+                if unused.size == 1 and empty.size == 1:
                     idx[empty[0]] = unused[0]
                 res = Ordering(idx, True, reordered=res.reordered)
         if res.ok:
             seen = res.indices >= 0
             self.last[seen] = p[res.indices[seen]]
+            self.age[seen] = 0
+            self.age[~seen] += 1
         return res
 
     def apply(self, points: np.ndarray, ordering: Ordering) -> tuple[np.ndarray, np.ndarray]:

@@ -102,7 +102,7 @@ def make_midline(positions: Any, valid: Any, frame_number: int, marker_id: Any =
     ok = np.asarray(valid, dtype=bool).reshape(-1)
     if ok.shape != (n,):
         raise MidlineCloudError(f"valid must have shape ({n},), got {np.shape(valid)}")
-    ok = ok & np.all(np.isfinite(pos), axis=1)
+    ok = ok & np.isfinite(pos).all(axis=1)
     pos[~ok] = np.nan
     ids = np.full(n, -1, dtype=np.int32) if marker_id is None else np.asarray(marker_id, dtype=np.int64)
     if ids.shape != (n,):
@@ -131,16 +131,26 @@ def pack_midline(midline: Midline) -> bytes:
     return pts.tobytes()
 
 
-def fill_midline_message(msg: Any, midline: Midline, field_factory: Callable[..., Any]) -> Any:
+def make_fields(field_factory: Callable[..., Any]) -> list[Any]:
+    """The layout's fields built with ``field_factory`` (e.g. ``sensor_msgs.msg.PointField``)."""
+    return [field_factory(name=f.name, offset=f.offset, datatype=f.datatype, count=f.count) for f in FIELDS]
+
+
+def fill_midline_message(msg: Any, midline: Midline, field_factory: Callable[..., Any] | None = None,
+                         fields: list[Any] | None = None) -> Any:
     """Write the cloud layout and data onto a PointCloud2-like ``msg`` (header left to the caller).
 
     ``field_factory(name=..., offset=..., datatype=..., count=...)`` builds one field,
-    e.g. ``sensor_msgs.msg.PointField``.
+    e.g. ``sensor_msgs.msg.PointField``; a publisher at a high rate passes ``fields``
+    built once with :func:`make_fields` instead.
     """
+    if fields is None:
+        if field_factory is None:
+            raise MidlineCloudError("fill_midline_message needs field_factory or fields")
+        fields = make_fields(field_factory)
     msg.height = 1
     msg.width = midline.count
-    msg.fields = [field_factory(name=f.name, offset=f.offset, datatype=f.datatype, count=f.count)
-                  for f in FIELDS]
+    msg.fields = fields
     msg.is_bigendian = False
     msg.point_step = POINT_STEP
     msg.row_step = POINT_STEP * midline.count

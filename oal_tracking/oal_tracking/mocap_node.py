@@ -31,7 +31,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2, PointField
 
 from .bridge import BridgeConfig, BridgeConfigError, MidlineExtractor, yaw_quaternion
-from .midline_cloud import fill_midline_message
+from .midline_cloud import fill_midline_message, make_fields
 from .natnet_client import ClientConfig, NatNetClient, NatNetClientError
 
 NODE_NAME = "mocap_bridge"
@@ -73,8 +73,10 @@ class MocapBridge(Node):
             raise BridgeConfigError(f"diagnostics_period_s must be > 0, got {self.diag_period}")
         self.extractor = MidlineExtractor(bridge_cfg)
         self.client = NatNetClient(client_cfg, clock_ns=lambda: self.get_clock().now().nanoseconds)
-        qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+        # Deep history: a subscriber stalled for a few seconds at 360 FPS still gets every frame.
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         self.pub_midline = self.create_publisher(PointCloud2, "mocap/midline", qos)
+        self._fields = make_fields(PointField)  # built once: the layout never changes
         self.pub_pose = self.create_publisher(PoseStamped, "mocap/body_pose", qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.published = 0
@@ -140,7 +142,7 @@ class MocapBridge(Node):
         cloud = PointCloud2()
         cloud.header.frame_id = self.frame_id
         cloud.header.stamp.sec, cloud.header.stamp.nanosec = divmod(int(stamp_ns), 1_000_000_000)
-        fill_midline_message(cloud, res.midline, PointField)
+        fill_midline_message(cloud, res.midline, fields=self._fields)
         self.pub_midline.publish(cloud)
         if math.isfinite(res.heading):
             pose = PoseStamped()
