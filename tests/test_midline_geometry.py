@@ -173,3 +173,27 @@ def test_labeled_marker_reappearing_far_away_keeps_its_label():
     pos, ok = tr.apply(moved[::-1], o)
     assert ok.all()
     np.testing.assert_allclose(pos, moved)
+
+
+def test_chain_fit_recovers_the_joint_angles_the_curve_only_estimates():
+    from oal_gait.modes import serpenoid_basis
+    from oal_tracking.midline import fit_chain, markers_on_chain
+
+    basis = serpenoid_basis(6, 1.0)
+    for ph in np.linspace(0, 2 * np.pi, 6, endpoint=False):
+        r = basis @ (0.6 * np.array([np.cos(ph), np.sin(ph)]))
+        g = np.array([0.4, -0.1, ph])
+        p = markers_of(r, g)
+        np.testing.assert_allclose(markers_on_chain(CHAIN, r, g, S), p[:, :2], atol=1e-12)
+        fit = fit_chain(p, S, CHAIN)
+        np.testing.assert_allclose(fit.joint_angles, r, atol=1e-6)
+        assert fit.rms_m < 1e-8
+        noisy = p + np.random.default_rng(0).normal(0, 0.0005, p.shape)
+        err = np.abs(fit_chain(noisy, S, CHAIN).joint_angles - r)
+        # 0.5 mm marker noise: interior joints to a few hundredths of a radian; the end joints
+        # (one marker 3 cm from the joint on each short end link) are noise-sensitive.
+        assert err[1:5].max() < 0.05 and err.max() < 0.2
+    valid = np.ones(8, bool)
+    valid[:4] = False
+    with pytest.raises(MidlineError, match="at least 5 valid markers"):
+        fit_chain(p, S, CHAIN, valid)

@@ -307,3 +307,59 @@ def joint_angles_from_curve(curve: MidlineCurve, joint_s_m: np.ndarray, body_len
         raise MidlineError(f"joint arc positions must increase within (0, {body_length_m}), got {joint_s_m}")
     alpha = np.unwrap(curve.tangent_angle(0.5 * (cuts[:-1] + cuts[1:])))
     return np.asarray(np.diff(alpha))
+
+
+def markers_on_chain(chain: Any, r: np.ndarray, g: np.ndarray, marker_s_m: np.ndarray) -> np.ndarray:
+    """(N, 2) xy of markers at arc lengths ``marker_s_m`` on an ``oal_gait.chain.Chain`` with yaw
+    joint angles ``r`` and world pose ``g`` = (x, y, alpha) of its "com-mean" body frame."""
+    from oal_gait.chain import link_segments
+
+    head_end, tail_end = link_segments(chain, np.asarray(r, dtype=float), frame="com-mean",
+                                       g=np.asarray(g, dtype=float))
+    lengths = np.asarray(chain.link_lengths)
+    cuts = np.concatenate([[0.0], np.cumsum(lengths)])
+    s = np.asarray(marker_s_m, dtype=float)
+    k = np.clip(np.searchsorted(cuts, s, side="right") - 1, 0, lengths.size - 1)
+    frac = (s - cuts[k]) / lengths[k]
+    return np.asarray(head_end[k] + frac[:, None] * (tail_end[k] - head_end[k]))
+
+
+@dataclass(frozen=True)
+class ChainFit:
+    joint_angles: np.ndarray  # (J,) rad, head to tail
+    pose: np.ndarray  # (3,) x, y, alpha of the "com-mean" body frame
+    rms_m: float  # RMS marker residual
+
+
+def fit_chain(positions: np.ndarray, marker_s_m: np.ndarray, chain: Any, valid: np.ndarray | None = None,
+              initial: np.ndarray | None = None) -> ChainFit:
+    """Least-squares fit of the robot's planar chain (joint angles and pose) to the valid markers.
+
+    The markers sit on the rigid links, so for a rigid chain this recovers the joint angles
+    exactly; it needs more valid markers (x and y each) than unknowns (joints + 3).
+    ``initial``: starting joint angles (default: the curve estimate).
+    """
+    from scipy.optimize import least_squares
+
+    p = np.asarray(positions, dtype=float)
+    ok = _valid(p, valid)
+    s = np.asarray(marker_s_m, dtype=float)
+    n_joints = len(chain.link_lengths) - 1
+    if 2 * int(ok.sum()) < n_joints + 3:
+        raise MidlineError(f"fitting {n_joints} joints and a pose needs at least {(n_joints + 4) // 2} valid "
+                           f"markers, got {int(ok.sum())}")
+    if initial is None:
+        cuts = np.cumsum(np.asarray(chain.link_lengths))[:-1]
+        try:
+            initial = joint_angles_from_curve(fit_curve(p, s, ok), cuts, float(np.sum(chain.link_lengths)))
+        except MidlineError:
+            initial = np.zeros(n_joints)
+    x0 = np.concatenate([np.asarray(initial, dtype=float), p[ok, :2].mean(axis=0), [heading(p, s, ok)]])
+    target = p[ok, :2]
+
+    def residual(x: np.ndarray) -> np.ndarray:
+        return np.asarray((markers_on_chain(chain, x[:n_joints], x[n_joints:], s[ok]) - target).ravel())
+
+    sol = least_squares(residual, x0, method="lm" if 2 * int(ok.sum()) >= n_joints + 3 else "trf")
+    r = (sol.x[:n_joints] + np.pi) % (2 * np.pi) - np.pi
+    return ChainFit(r, sol.x[n_joints:], float(np.sqrt(np.mean(sol.fun ** 2))))

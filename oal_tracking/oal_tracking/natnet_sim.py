@@ -79,7 +79,6 @@ class ScriptedSerpenoid:
         self.basis = serpenoid_basis(n_yaw, fs)
         self.amplitude, self.period_s, self.speed = float(amplitude), float(period_s), float(speed)
         self.start, self.heading, self.z = start, float(heading), float(z)
-        self.cuts = np.concatenate([[0.0], np.cumsum(self.chain.link_lengths)])
         self.marker_s = np.asarray(self.robot.marker_s_m, dtype=float)
         if period_s <= 0:
             raise SimError(f"period_s must be > 0, got {period_s}")
@@ -90,17 +89,13 @@ class ScriptedSerpenoid:
         return np.asarray(self.basis @ w)
 
     def markers(self, frame_index: int, t: float) -> tuple[np.ndarray, np.ndarray]:
-        from oal_gait.chain import link_segments
+        from .midline import markers_on_chain
 
-        r = self.joint_angles(t)
         g = np.array([self.start[0] + self.speed * t * math.cos(self.heading),
                       self.start[1] + self.speed * t * math.sin(self.heading), self.heading])
-        head_end, tail_end = link_segments(self.chain, r, frame="com-mean", g=g)
-        k = np.clip(np.searchsorted(self.cuts, self.marker_s, side="right") - 1, 0, len(self.chain.link_lengths) - 1)
-        frac = (self.marker_s - self.cuts[k]) / self.chain.link_lengths[k]
-        xy = head_end[k] + frac[:, None] * (tail_end[k] - head_end[k])
-        pos = np.column_stack([xy, np.full(len(k), self.z)])
-        return pos, np.ones(len(k), dtype=bool)
+        xy = markers_on_chain(self.chain, self.joint_angles(t), g, self.marker_s)
+        pos = np.column_stack([xy, np.full(len(xy), self.z)])
+        return pos, np.ones(len(xy), dtype=bool)
 
 
 class CsvSource:
