@@ -78,6 +78,7 @@ def complementarity_error(xi: np.ndarray, lam: np.ndarray, g: np.ndarray, b: np.
     }
 
 
+@np.errstate(over="ignore", invalid="ignore")  # trial points far out are rejected, not warned about
 def _newton(fn: WrenchFn, g_s: np.ndarray, b_s: np.ndarray, xi0: np.ndarray, tol: float,
             max_iter: int, eps_s: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, float, bool]:
     """Solve W(xi) + G_S lam = 0, G_S^T xi + b_S + eps_S lam = 0 by damped Newton."""
@@ -257,6 +258,7 @@ def solve_contacts(fn: WrenchFn, g: np.ndarray, b: np.ndarray, xi0: np.ndarray,
     return ContactSolution(sol.xi, sol.lam, sol.active, solves + sol.iterations, sol.residual, "enumeration")
 
 
+@np.errstate(over="ignore", invalid="ignore")
 def solve_compliant(fn: WrenchFn, g: np.ndarray, b: np.ndarray, xi0: np.ndarray, compliance: float | np.ndarray,
                     *, tol: float = 1e-9, max_iter: int = 200) -> ContactSolution:
     """Soft contacts (eps > 0) by semismooth Newton on xi alone.

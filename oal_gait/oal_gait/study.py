@@ -73,7 +73,16 @@ class TrialSpec:
 
 
 def run_trial(spec: TrialSpec, settings: Settings) -> dict[str, Any]:
-    """One simulated trial; returns its summary (see TrialRecord.summary)."""
+    """One simulated trial; its summary, or {"error": ...} if the simulation failed (reported)."""
+    from .lcp import ContactSolveError
+
+    try:
+        return _run_trial(spec, settings)
+    except ContactSolveError as exc:
+        return {"gait": spec.gait, "arena": spec.arena, "seed": spec.seed, "error": str(exc)}
+
+
+def _run_trial(spec: TrialSpec, settings: Settings) -> dict[str, Any]:
     from .arena import load_arena
     from .gaitlib import find_gait
     from .robot import load_robot
@@ -120,7 +129,11 @@ def _sweep(gaits: Sequence[tuple[str, float]], arena: str, repeats: int, setting
 
 
 def _table(sweep: dict[float, list[dict[str, Any]]], key: str) -> dict[str, dict[str, float]]:
-    return {f"{x:g}": _stats([r[key] for r in rows]) for x, rows in sweep.items()}
+    return {f"{x:g}": _stats([r[key] for r in rows if "error" not in r]) for x, rows in sweep.items()}
+
+
+def _failures(sweep: dict[float, list[dict[str, Any]]]) -> list[dict[str, Any]]:
+    return [r for rows in sweep.values() for r in rows if "error" in r]
 
 
 def _argbest(table: dict[str, dict[str, float]], sign: float = 1.0) -> float:
@@ -141,7 +154,7 @@ def study_walls(repeats: int, settings: Settings) -> tuple[list[dict[str, Any]],
         "ours": f"displacement per cycle (BL) {_fmt(tab)}; largest backward at f_s = {peak:g}; "
                 f"{'all' if backward else 'not all'} backward",
         "holds": bool(backward and abs(peak - 0.5) < 1e-9),
-        "numbers": {"displacement_per_cycle_bl": tab},
+        "numbers": {"displacement_per_cycle_bl": tab, "failed_trials": _failures(sw)},
     }
     return [entry], {"walls_fs": (sw, "f_s", "mean_displacement_per_cycle_bl")}
 
@@ -156,7 +169,7 @@ def study_sparse_phi(repeats: int, settings: Settings, with_contact: bool = True
         "paper": "phi = pi/4 (elliptical gait) best, above standing (0) and travelling (pi/2) waves",
         "ours": f"displacement per cycle (BL) by phi (deg) {_fmt(tab)}; best phi = {best:g} deg",
         "holds": bool(abs(best - 45.0) < 1e-9),
-        "numbers": {"displacement_per_cycle_bl": tab},
+        "numbers": {"displacement_per_cycle_bl": tab, "failed_trials": _failures(sw)},
     }]
     plots = {"sparse_phi": (sw, "phi (deg)", "mean_displacement_per_cycle_bl")}
     if with_contact:
@@ -186,7 +199,7 @@ def study_sparse_theta(repeats: int, settings: Settings) -> tuple[list[dict[str,
         "paper": "theta = pi/4 best (the text also says pi/2 once; the figure and conclusion say pi/4)",
         "ours": f"displacement per cycle (BL) by theta (deg) {_fmt(tab)}; best theta = {best:g} deg",
         "holds": bool(abs(best - 45.0) < 1e-9),
-        "numbers": {"displacement_per_cycle_bl": tab},
+        "numbers": {"displacement_per_cycle_bl": tab, "failed_trials": _failures(sw)},
     }
     return [entry], {"sparse_theta": (sw, "theta (deg)", "mean_displacement_per_cycle_bl")}
 
@@ -200,21 +213,23 @@ def study_dense(repeats: int, settings: Settings) -> tuple[list[dict[str, Any]],
         "paper": "travelling wave (phi = pi/2) best",
         "ours": f"displacement per cycle (BL) by phi (deg) {_fmt(tab)}; best phi = {best:g} deg",
         "holds": bool(abs(best - 90.0) < 1e-9),
-        "numbers": {"displacement_per_cycle_bl": tab},
+        "numbers": {"displacement_per_cycle_bl": tab, "failed_trials": _failures(sw)},
     }
     return [entry], {"dense_phi": (sw, "phi (deg)", "mean_displacement_per_cycle_bl")}
 
 
 def study_beyond_reach(repeats: int, settings: Settings) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     gaits = [("sparse_ellipse", 0.0)]
-    far = _sweep(gaits, "beyond_reach_posts", repeats, settings)[0.0]
-    near = _sweep(gaits, "sparse_posts", repeats, settings)[0.0]
+    far_all = _sweep(gaits, "beyond_reach_posts", repeats, settings)[0.0]
+    near_all = _sweep(gaits, "sparse_posts", repeats, settings)[0.0]
+    far = [r for r in far_all if "error" not in r]
+    near = [r for r in near_all if "error" not in r]
     first = _stats([r["displacement_per_cycle_bl"][0] for r in far])
     last = _stats([r["displacement_per_cycle_bl"][-1] for r in far])
     total = _stats([r["forward_displacement_bl"] for r in far])
     near_total = _stats([r["forward_displacement_bl"] for r in near])
     stuck = [abs(r["displacement_per_cycle_bl"][-1]) < 0.02 and r["forward_displacement_bl"] < 0.35 for r in far]
-    frac = float(np.mean(stuck))
+    frac = float(np.mean(stuck)) if stuck else float("nan")
     entry = {
         "id": "beyond_reach", "trend": "posts spaced 0.7 BL, beyond the single-post reach (0.35 BL)",
         "paper": "stuck: some displacement from the first post, not enough to reach the next",
@@ -224,7 +239,8 @@ def study_beyond_reach(repeats: int, settings: Settings) -> tuple[list[dict[str,
                 f"net < 0.35 BL) in {frac:.0%} of repeats",
         "holds": bool(frac > 0.5),
         "numbers": {"net_forward_bl": total, "first_cycle_bl": first, "last_cycle_bl": last,
-                    "sparse_net_forward_bl": near_total, "stuck_fraction": frac},
+                    "sparse_net_forward_bl": near_total, "stuck_fraction": frac,
+                    "failed_trials": [r for r in far_all + near_all if "error" in r]},
     }
     return [entry], {}
 
@@ -276,7 +292,7 @@ def plot_study(plots: dict[str, Any], out: Path) -> list[Path]:
     for name, (sweep, xlabel, key) in plots.items():
         fig, ax = plt.subplots(figsize=(5, 3.5), dpi=110)
         xs = sorted(sweep)
-        vals = [[r[key] for r in sweep[x] if r[key] is not None] for x in xs]
+        vals = [[r[key] for r in sweep[x] if "error" not in r and r[key] is not None] for x in xs]
         means = [np.mean(v) if v else np.nan for v in vals]
         stds = [np.std(v, ddof=1) if len(v) > 1 else 0.0 for v in vals]
         ax.errorbar(xs, means, yerr=stds, marker="o", capsize=3)

@@ -48,6 +48,10 @@ from .lcp import ContactSolution, ContactSolveError, solve_compliant, solve_cont
 from .rft import CoulombFriction, GroundModel, ViscousDrag, ground_from_name
 from .robot import Robot
 
+#: Newton tolerance of the contact solve, relative to the body's total friction (mu * BL):
+#: forces balance to 1e-8 of the ground's capacity, far below anything the gait changes.
+NEWTON_TOL = 1e-8
+
 
 class WorldError(ValueError):
     """Bad world input (shape sizes, step, initial penetration); the message says what."""
@@ -353,7 +357,7 @@ class World:
         last: Exception | None = None
         for start in (xi0, terms.viscous_guess()):
             try:
-                return solve_contacts(terms.wrench, g, b, start, warm, compliance=eps, tol=1e-9 * fscale,
+                return solve_contacts(terms.wrench, g, b, start, warm, compliance=eps, tol=NEWTON_TOL * fscale,
                                       fallback=False)
             except ContactSolveError as exc:
                 last = exc
@@ -517,9 +521,9 @@ class TrialRecord:
         return out
 
     def contact_time_fraction(self) -> float:
-        """Fraction of the gait cycles' time with at least one force-carrying post contact."""
+        """Fraction of the gait cycles' time with at least one force-carrying contact (post or wall)."""
         run = self.t[:-1] >= -1e-12
-        touching = np.array([bool(np.any(c["kind"] == 0)) for c in self.contacts])
+        touching = np.array([c["force"].size > 0 for c in self.contacts])
         return float(touching[run].mean()) if run.any() else 0.0
 
     def forward_axis(self) -> np.ndarray:

@@ -1,0 +1,64 @@
+"""Benchmark of the simulator (issue 9): real-time factor of a 3-cycle trial in each arena.
+
+A trial as `oal sim` runs it (no ROS): the paper's sparse template (sparse_ellipse,
+config/gaits/paper.yaml) at a 4 s period, half-period ramp-in and 3 cycles on dry
+friction, at the default 200 steps per cycle (and 100 for comparison), without the
+per-state exact clearance (the study's setting; `oal sim` adds it). Real-time factor =
+simulated seconds / wall seconds, best of --repeat runs; the target is 20x.
+
+Usage: .venv/bin/python benchmarks/bench_sim.py [--repeat N] [--gait NAME]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+from oal_gait.arena import load_arena
+from oal_gait.gaitlib import find_gait
+from oal_gait.robot import load_robot
+from oal_gait.world import ShapeDrive, World, simulate_gait
+
+ARENAS = ("free", "parallel_walls", "single_post", "sparse_posts", "dense_posts", "beyond_reach_posts")
+TARGET = 20.0
+
+
+def trial(robot, arena_name: str, gait: str, steps: int) -> tuple[float, float, dict[str, int]]:
+    arena = load_arena(arena_name, robot)
+    drive = ShapeDrive(find_gait(gait).evaluator(), 4.0, 1.0, 2.0)
+    world = World(robot, arena, "coulomb")
+    t0 = time.perf_counter()
+    rec = simulate_gait(world, drive, 3, steps, exact_clearance=False)
+    wall = time.perf_counter() - t0
+    return float(rec.t[-1] - rec.t[0]), wall, rec.solver_counts
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=2, help="runs per case, best is reported (default 2)")
+    ap.add_argument("--gait", default="sparse_ellipse", help="gait of the library (default sparse_ellipse)")
+    args = ap.parse_args()
+    robot = load_robot()
+    print(f"3-cycle trial of {args.gait}, period 4 s + 2 s ramp (14 s simulated), dry friction; target {TARGET:.0f}x")
+    print(f"{'arena':<20} {'steps/cycle':>11} {'sim s':>7} {'wall s':>8} {'RTF':>7} {'target':>7} "
+          f"{'RTF/target':>10}  solver steps")
+    worst = math.inf
+    for name in ARENAS:
+        for steps in (200, 100):
+            best, sim, counts = math.inf, 0.0, {}
+            for _ in range(args.repeat):
+                sim, wall, counts = trial(robot, name, args.gait, steps)
+                best = min(best, wall)
+            rtf = sim / best
+            if steps == 200:
+                worst = min(worst, rtf)
+            print(f"{name:<20} {steps:>11} {sim:>7.1f} {best:>8.3f} {rtf:>6.1f}x {TARGET:>6.0f}x "
+                  f"{rtf / TARGET:>10.2f}  {counts}")
+    print(f"slowest arena at 200 steps/cycle: {worst:.1f}x real time ({'meets' if worst >= TARGET else 'below'} "
+          f"the {TARGET:.0f}x target)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
