@@ -50,7 +50,7 @@ def _params_file(tmp_path, **params) -> str:
     return str(path)
 
 
-def _run_bridge(ros, tmp_path, cfg: ServerConfig, want: int = 200, timeout: float = 25.0):
+def _run_bridge(ros, tmp_path, cfg: ServerConfig, want: int = 200, timeout: float = 25.0, **extra):
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseStamped
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -64,7 +64,7 @@ def _run_bridge(ros, tmp_path, cfg: ServerConfig, want: int = 200, timeout: floa
     node.create_subscription(DiagnosticArray, "diagnostics", diags.append, 50)
     server = NatNetServer(cfg, ScriptedSerpenoid()).start()
     params = dict(command_port=server.command_port, multicast=cfg.multicast, data_port=cfg.data_port,
-                  diagnostics_period_s=0.2)
+                  diagnostics_period_s=0.2, **extra)
     exe = installed_executable("oal_tracking", "mocap_bridge")
     try:
         with running([str(exe), "--ros-args", "--params-file", _params_file(tmp_path, **params)],
@@ -89,7 +89,7 @@ def _diag(arr) -> dict[str, str]:
     return {kv.key: kv.value for kv in st[0].values} if st else {}
 
 
-def _check_against_sent(server, clouds, poses):
+def _check_against_sent(server, clouds, poses, labeled: bool = True):
     by_number = {s.frame_number: s for s in server.log}
     numbers, errors = [], []
     for msg, recv_ns in clouds:
@@ -100,7 +100,8 @@ def _check_against_sent(server, clouds, poses):
         assert np.array_equal(m.valid, sent.valid)
         np.testing.assert_allclose(m.positions[m.valid], sent.positions[sent.valid], atol=2e-6)
         assert np.all(np.isnan(m.positions[~m.valid]))
-        assert np.all(m.marker_id[m.valid] == (1 << 16) + 1 + np.flatnonzero(m.valid))
+        if labeled:
+            assert np.all(m.marker_id[m.valid] == (1 << 16) + 1 + np.flatnonzero(m.valid))
         # Stamp = mid-exposure on the ROS clock (true value: the send minus Motive's 4 ms latency),
         # estimated by a running minimum of one-way delays: never before the truth, never after receipt.
         stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
@@ -153,6 +154,14 @@ def test_installed_bridge_multicast(ros, tmp_path):
     cfg = ServerConfig(version="4.1", rate_hz=240, multicast=True, data_port=free_udp_port())
     server, clouds, poses, diags = _run_bridge(ros, tmp_path, cfg, want=120)
     _check_against_sent(server, clouds, poses)
+
+
+def test_installed_bridge_orders_unlabeled_markers(ros, tmp_path):
+    cfg = ServerConfig(version="4.1", rate_hz=240, labels="unlabeled", faults=Faults(occlude_probability=0.01, seed=2))
+    server, clouds, poses, diags = _run_bridge(ros, tmp_path, cfg, want=150, marker_set="",
+                                               initial_head_direction=[1.0, 0.0])
+    _check_against_sent(server, clouds, poses, labeled=False)
+    assert int(_diag(diags[-1])["unordered_frames"]) == 0
 
 
 def test_bad_parameter_is_refused_with_a_reason(tmp_path):

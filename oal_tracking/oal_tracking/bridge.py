@@ -61,6 +61,9 @@ class BridgeConfig:
             raise BridgeConfigError(f"motive_up_axis must be y or z, got {self.motive_up_axis!r}")
         if not (math.isfinite(self.max_jump_m) and self.max_jump_m > 0):
             raise BridgeConfigError(f"max_jump_m must be > 0, got {self.max_jump_m}")
+        hd = self.head_direction
+        if len(hd) != 2 or not all(math.isfinite(v) for v in hd) or math.hypot(*hd) == 0:
+            raise BridgeConfigError(f"initial_head_direction must be 2 finite numbers, not both 0, got {list(hd)}")
 
     @property
     def mode(self) -> str:

@@ -67,6 +67,9 @@ class MocapBridge(Node):
             order=p("order", "head_to_tail", "order of the marker set / ids: head_to_tail or tail_to_head"),
             motive_up_axis=p("motive_up_axis", "y", "Motive's streaming up axis: y (default) or z"),
             max_jump_m=p("max_jump_m", 0.04, "largest marker move between frames for continuity (m)"),
+            head_direction=tuple(p("initial_head_direction", [1.0, 0.0],
+                                   "unlabeled mode, first frame: world xy direction the head points to "
+                                   "(the marker spacing is symmetric, so it tells head from tail)")),
         )
         self.diag_period = p("diagnostics_period_s", 1.0, "diagnostics period (s)")
         if not (math.isfinite(self.diag_period) and self.diag_period > 0):

@@ -12,7 +12,8 @@ Parameters: server_address, command_port, data_port, multicast, multicast_group,
 local_address, requested_version, keepalive_s, stale_s, marker_set (default: the robot's),
 marker_ids (labeled-marker ids head to tail; with marker_set '' and no ids the bridge orders
 unlabeled markers by continuity), expected_marker_count, order (head_to_tail|tail_to_head),
-motive_up_axis (y|z), max_jump_m, frame_id, diagnostics_period_s, robot_file.
+motive_up_axis (y|z), max_jump_m, initial_head_direction, frame_id, diagnostics_period_s,
+robot_file.
 Publishes mocap/midline (PointCloud2), mocap/body_pose (PoseStamped), diagnostics.
 Exit status: 0 after SIGINT/SIGTERM, 2 if a parameter is refused.
 """
