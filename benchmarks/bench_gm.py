@@ -105,35 +105,40 @@ class PaperPointSolver:
         fx, fy = c * ft - s * fn, s * ft + c * fn
         return [fx.sum(), fy.sum(), (p[:, 0] * fy - p[:, 1] * fx).sum()]
 
-    def connection(self, w: np.ndarray, previous: np.ndarray) -> tuple[np.ndarray, int, int]:
-        """A at one shape: fsolve from zero; if MINPACK reports failure, once more from the
-        previous grid point's answer (what one does in a MATLAB loop). Returns A, retries, failures."""
+    def connection(self, w: np.ndarray, starts: list[np.ndarray]) -> tuple[np.ndarray, int, int]:
+        """A at one shape: for each column, fsolve from zero; if MINPACK reports failure, again
+        from each further start in turn (neighbouring grid answers, then spin guesses), as one
+        does in a MATLAB loop. Returns A, retries, failures."""
         r = self.basis @ w
         a = np.zeros((3, 2))
         retries = failures = 0
         for k in range(2):
             p, ang, lens, v = self.elements(r, self.basis[:, k])
-            sol, _, ier, _ = fsolve(self.residual, np.zeros(3), args=(p, ang, lens, v), xtol=1e-12,
-                                    full_output=True)
-            if ier != 1:
-                retries += 1
-                sol, _, ier, _ = fsolve(self.residual, previous[:, k], args=(p, ang, lens, v), xtol=1e-12,
+            ok = False
+            for n, start in enumerate([np.zeros(3)] + [s_[:, k] for s_ in starts] + SPIN_STARTS):
+                sol, _, ier, _ = fsolve(self.residual, start, args=(p, ang, lens, v), xtol=1e-12,
                                         full_output=True)
-                failures += ier != 1
+                if ier == 1:
+                    ok = True
+                    break
+                retries += n == 0
+            failures += not ok
             a[:, k] = sol
         return a, retries, failures
 
     def grid(self, w1: np.ndarray, w2: np.ndarray) -> tuple[np.ndarray, int, int]:
         out = np.zeros((w1.size, w2.size, 3, 2))
         retries = failures = 0
-        previous = np.zeros((3, 2))
         for i, a in enumerate(w1):
             for j, b in enumerate(w2):
-                out[i, j], rt, f = self.connection(np.array([a, b]), previous)
-                previous = out[i, j]
+                starts = ([out[i, j - 1]] if j else []) + ([out[i - 1, j]] if i else [])
+                out[i, j], rt, f = self.connection(np.array([a, b]), starts)
                 retries += rt
                 failures += f
         return out, retries, failures
+
+
+SPIN_STARTS = [np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, -1.0])]
 
 
 def main(argv: list[str]) -> int:
@@ -167,7 +172,7 @@ def main(argv: list[str]) -> int:
     label = f"{n_ref}x{n_ref} dry friction vs per-point fsolve"
     print(f"{label:<44} {t_ours:11.3f} {t_ref:14.3f} {t_ref / t_ours:7.1f}x")
     print(f"max |A_engine - A_fsolve| = {diff:.2e} over {n_ref * n_ref} points; fsolve from zero failed "
-          f"{retries} times (retried from the neighbour's answer), {failures} failed twice")
+          f"{retries} times (retried from neighbours' answers / spin guesses), {failures} never converged")
     ok = diff <= 1e-6
     print("agreement to 1e-6:", "yes" if ok else "NO")
     return 0 if ok else 1

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .chain import Chain, FrameSpec, check_joint_angles, element_shape_velocity
+from .chain import Chain, FrameSpec, check_joint_angles, link_shape_velocity
 from .rft import CoulombFriction, GroundModel, ViscousDrag
 
 AXES = ("x", "y", "theta")
@@ -70,46 +70,89 @@ class BalanceSolution:
 
 @dataclass(frozen=True)
 class _Terms:
-    """Per-element rows of G (tangent row gt, normal row gn) and shape-driven velocity h, flat batch."""
+    """Link-level kinematics of a flat batch of B balance problems, batch axis LAST (so every
+    numpy loop runs along the long batch axis).
 
-    gt: np.ndarray  # (B, E, 3)
-    gn: np.ndarray  # (B, E, 3)
-    ht: np.ndarray  # (B, E)
-    hn: np.ndarray  # (B, E)
-    length: np.ndarray  # (E,)
+    Every element of link k has the link's tangential velocity a_k and normal velocity
+    b_k + d omega_k (d: its offset from the link midpoint), with (a, b, omega) = G_k xi + h_k,
+    G_k = [[c, s, alpha], [-s, c, beta], [0, 0, 1]] (c, s: cos, sin of the link angle;
+    alpha = s p_x - c p_y, beta = c p_x + s p_y from the midpoint p), all in the body frame.
+    """
+
+    c: np.ndarray  # (L, B)
+    s: np.ndarray
+    alpha: np.ndarray
+    beta: np.ndarray
+    h: np.ndarray  # (3, L, B): a, b, omega at xi = 0
+    offsets: np.ndarray  # (L, m, 1) element offsets d from the link midpoint
+    lengths: np.ndarray  # (L, m, 1) element lengths
 
     def take(self, idx: np.ndarray) -> _Terms:
-        return _Terms(self.gt[idx], self.gn[idx], self.ht[idx], self.hn[idx], self.length)
+        return _Terms(self.c[:, idx], self.s[:, idx], self.alpha[:, idx], self.beta[:, idx], self.h[..., idx],
+                      self.offsets, self.lengths)
+
+    @property
+    def size(self) -> int:
+        return int(self.c.shape[1])
 
 
 def _element_terms(chain: Chain, r: np.ndarray, rdot: np.ndarray, frame: str | FrameSpec
                    ) -> tuple[_Terms, tuple[int, ...]]:
-    pts, v = element_shape_velocity(chain, r, rdot, frame)
-    batch = pts.x.shape[:-1]
-    n, e = int(np.prod(batch, dtype=int)), chain.n_elements
-    c, s = np.cos(pts.angle).reshape(n, e), np.sin(pts.angle).reshape(n, e)
-    px, py = pts.x.reshape(n, e), pts.y.reshape(n, e)
-    vx, vy = v[..., 0].reshape(n, e), v[..., 1].reshape(n, e)
-    gt = np.stack([c, s, s * px - c * py], axis=-1)
-    gn = np.stack([-s, c, c * px + s * py], axis=-1)
-    return _Terms(gt, gn, c * vx + s * vy, c * vy - s * vx, chain.element_lengths), batch
+    poses, v, omega = link_shape_velocity(chain, r, rdot, frame)
+    batch = poses.x.shape[:-1]
+    n, nl = int(np.prod(batch, dtype=int)), chain.n_links
+
+    def flat(x: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(x.reshape(n, nl).T)
+
+    ang = flat(poses.angle)
+    c, s = np.cos(ang), np.sin(ang)
+    px, py, vx, vy = flat(poses.x), flat(poses.y), flat(v[..., 0]), flat(v[..., 1])
+    h = np.stack([c * vx + s * vy, c * vy - s * vx, flat(omega)])
+    m = chain.elements_per_link
+    d = chain.element_offsets.reshape(nl, m, 1)
+    lengths = chain.element_lengths.reshape(nl, m, 1)
+    return _Terms(c, s, s * px - c * py, c * px + s * py, h, d, lengths), batch
 
 
 def _wrench(ground: GroundModel, t: _Terms, xi: np.ndarray, jacobian: bool = True
             ) -> tuple[np.ndarray, np.ndarray | None]:
-    """W (B, 3) and, with jacobian, dW/dxi (B, 3, 3) for xi (B, 3)."""
-    ut = np.matmul(t.gt, xi[:, :, None])[..., 0] + t.ht
-    un = np.matmul(t.gn, xi[:, :, None])[..., 0] + t.hn
-    comps = ground.force_components(ut, un, t.length, jacobian)
-    ft, fn = comps[0], comps[1]
-    gtt, gnt = np.swapaxes(t.gt, 1, 2), np.swapaxes(t.gn, 1, 2)
-    w = (np.matmul(gtt, ft[:, :, None]) + np.matmul(gnt, fn[:, :, None]))[..., 0]
+    """W (B, 3) and, with jacobian, dW/dxi (B, 3, 3) for xi (B, 3).
+
+    Element forces are summed per link into (F_t, F_n, tau about the link midpoint)
+    = sum_e (f_t, f_n, d f_n), the link Jacobian d(F_t, F_n, tau)/d(a, b, omega) from the
+    element Jacobians' moments in d; then W = sum_k G_k^T F_k, dW = sum_k G_k^T J_k G_k.
+    """
+    c, s, al, be = t.c, t.s, t.alpha, t.beta
+    vx, vy, om = xi[:, 0], xi[:, 1], xi[:, 2]
+    a = c * vx + s * vy + al * om + t.h[0]
+    b = c * vy - s * vx + be * om + t.h[1]
+    omega = om + t.h[2]
+    d = t.offsets
+    un = b[:, None, :] + d * omega[:, None, :]  # (L, m, B)
+    comps = ground.force_components(a[:, None, :], un, t.lengths, jacobian)
+    f_t = np.broadcast_to(comps[0], un.shape).sum(axis=1)
+    f_n = comps[1].sum(axis=1)
+    tau = (comps[1] * d).sum(axis=1)
+    w = np.stack([(c * f_t - s * f_n).sum(axis=0), (s * f_t + c * f_n).sum(axis=0),
+                  (al * f_t + be * f_n + tau).sum(axis=0)], axis=-1)
     if not jacobian:
         return w, None
-    j00, j01, j10, j11 = (x[:, :, None] for x in comps[2:])
-    jgt = j00 * t.gt + j01 * t.gn
-    jgn = j10 * t.gt + j11 * t.gn
-    return w, np.matmul(gtt, jgt) + np.matmul(gnt, jgn)
+    j00, j01, j10, j11 = comps[2:]
+    jd01, jd10, jd11 = j01 * d, j10 * d, j11 * d
+    jl = (
+        (np.broadcast_to(j00, un.shape).sum(axis=1), j01.sum(axis=1), jd01.sum(axis=1)),
+        (j10.sum(axis=1), j11.sum(axis=1), jd11.sum(axis=1)),
+        (jd10.sum(axis=1), jd11.sum(axis=1), (jd11 * d).sum(axis=1)),
+    )
+    # M = J_link G (rows p = a, b, omega; columns x, y, theta)
+    mm = [(row[0] * c - row[1] * s, row[0] * s + row[1] * c, row[0] * al + row[1] * be + row[2]) for row in jl]
+    dw = np.empty((xi.shape[0], 3, 3))
+    for j in range(3):
+        dw[:, 0, j] = (c * mm[0][j] - s * mm[1][j]).sum(axis=0)
+        dw[:, 1, j] = (s * mm[0][j] + c * mm[1][j]).sum(axis=0)
+        dw[:, 2, j] = (al * mm[0][j] + be * mm[1][j] + mm[2][j]).sum(axis=0)
+    return w, dw
 
 
 def ground_wrench(chain: Chain, ground: GroundModel, r: np.ndarray, rdot: np.ndarray, xi: np.ndarray,
@@ -149,26 +192,15 @@ def _solve_small(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         return np.linalg.solve(a - shift, b[..., None])[..., 0]
 
 
-def _linear_solve(t: _Terms, coef: np.ndarray, free: list[int], weights: tuple[np.ndarray, np.ndarray] | None = None
-                  ) -> np.ndarray:
-    """Exact xi (B, 3) of the linear (viscous) balance with coefficients coef = (c_t, c_n).
-
-    ``weights`` (each (B, E)) optionally scale the coefficients element by element (used for
-    the reweighted warm start of the friction solve).
-    """
-    xi = np.zeros(t.ht.shape[:1] + (3,))
+def _linear_solve(t: _Terms, coef: np.ndarray, free: list[int]) -> np.ndarray:
+    """Exact xi (B, 3) of the linear (viscous) balance with coefficients coef = (c_t, c_n):
+    W is affine in xi, so one Newton step from xi = 0 solves it."""
+    xi = np.zeros((t.size, 3))
     if not free:
         return xi
-    ct = (coef[0] * t.length)[None, :]
-    cn = (coef[1] * t.length)[None, :]
-    if weights is not None:
-        ct, cn = ct * weights[0], cn * weights[1]
-    lt = ct[:, :, None] * t.gt
-    ln = cn[:, :, None] * t.gn
-    gtt, gnt = np.swapaxes(t.gt, 1, 2), np.swapaxes(t.gn, 1, 2)
-    k = -(np.matmul(gtt, lt) + np.matmul(gnt, ln))  # dW/dxi
-    b = -(np.matmul(np.swapaxes(lt, 1, 2), t.ht[:, :, None]) + np.matmul(np.swapaxes(ln, 1, 2), t.hn[:, :, None]))
-    xi[:, free] = _solve_small(k[:, free][:, :, free], -b[:, free, 0])
+    w0, dw = _wrench(ViscousDrag(float(coef[0]), float(coef[1])), t, xi)
+    assert dw is not None
+    xi[:, free] = _solve_small(dw[:, free][:, :, free], -w0[:, free])
     return xi
 
 
@@ -230,7 +262,7 @@ def _continuation(ground: CoulombFriction, t: _Terms, xi0: np.ndarray, free: lis
     """Fallback for points where Newton stalls (an element nearly at rest makes the regularised
     friction law very stiff): homotopy in eps, from 10% of the typical element speed down to
     the model's eps by factors of 10, each stage started from the previous solution."""
-    speed = float(np.median(np.sqrt(np.mean(t.ht**2 + t.hn**2, axis=1))))
+    speed = float(np.median(np.sqrt(np.mean(t.h[0] ** 2 + t.h[1] ** 2, axis=0))))
     stages = []
     e = ground.eps
     while e < 0.1 * speed:

@@ -318,6 +318,30 @@ def element_shape_velocity(chain: Chain, r: np.ndarray, rdot: np.ndarray, frame:
     return pts, v
 
 
+def link_shape_velocity(chain: Chain, r: np.ndarray, rdot: np.ndarray, frame: str | FrameSpec = "head"
+                        ) -> tuple[LinkPoses, np.ndarray, np.ndarray]:
+    """Links in the frame, their midpoint velocities (..., L, 2) and angular rates (..., L)
+    relative to the frame due to rdot (frame held still, frame coordinates).
+
+    A point at signed distance d from link k's midpoint along the link moves with
+    v_mid + d * omega_k * (-sin, cos)(angle_k): the element velocities of
+    :func:`element_shape_velocity` follow from these link terms.
+    """
+    r = check_joint_angles(chain, r)
+    rdot = check_joint_angles(chain, rdot, "joint velocities")
+    r, rdot = np.broadcast_arrays(r, rdot)
+    spec = parse_frame(frame, chain.n_links)
+    kin = _head_kinematics(chain, r)
+    theta_dot, s = _link_rates(chain, kin, rdot)
+    origin, angle = _frame_in_head(chain, kin, spec)
+    origin_dot, angle_dot = _frame_rates_in_head(chain, kin, spec, theta_dot, s)
+    mid_dot = _perp(theta_dot[..., None] * kin.mid - s)
+    p = _to_frame(kin, origin, angle, kin.mid)
+    v = _rotate(mid_dot - origin_dot[..., None, :], -angle) - angle_dot[..., None, None] * _perp(p)
+    poses = LinkPoses(p[..., 0], p[..., 1], kin.theta - angle[..., None])
+    return poses, v, theta_dot - angle_dot[..., None]
+
+
 # ----------------------------------------------------------------------------- world placement
 
 def _check_pose(g: np.ndarray) -> np.ndarray:

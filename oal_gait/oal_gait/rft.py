@@ -105,14 +105,16 @@ class CoulombFriction:
 
         d(v_i / s)/d v_j = (delta_ij - v_i v_j / s^2) / s with s = sqrt(|v|^2 + eps^2).
         """
-        s2 = vt * vt + vn * vn + self.eps**2
-        k = length / np.sqrt(s2)
-        kt, kn = self.mu_t * k, self.mu_n * k
-        ft, fn = -kt * vt, -kn * vn
+        inv_s = 1.0 / np.sqrt(vn * vn + (vt * vt + self.eps**2))
+        at, an = vt * inv_s, vn * inv_s  # the regularised unit velocity
+        length = np.asarray(length)
+        ft, fn = (-self.mu_t * length) * at, (-self.mu_n * length) * an
         if not jacobian:
             return ft, fn
-        q = vt * vn / s2
-        return ft, fn, -kt * (1.0 - vt * vt / s2), kt * q, kn * q, -kn * (1.0 - vn * vn / s2)
+        k = length * inv_s
+        kt, kn = self.mu_t * k, self.mu_n * k
+        q = at * an
+        return ft, fn, kt * (at * at) - kt, kt * q, kn * q, kn * (an * an) - kn
 
     def force(self, v: np.ndarray, length: np.ndarray) -> np.ndarray:
         """Force (..., 2) in element axes (t, n) for element velocity v (..., 2) in those axes."""
