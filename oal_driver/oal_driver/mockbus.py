@@ -42,7 +42,7 @@ from typing import IO, Any
 
 from . import protocol1 as p1
 from .servo_model import SimServo
-from .units import byte_time_s
+from .units import baud_register, byte_time_s
 
 STATE_PERIOD_S = 0.010
 STEP_S = 0.004  # physics resolution of the simulated servos
@@ -527,6 +527,11 @@ def iter_sync_writes(trace: Iterable[tuple[float, p1.Packet]]) -> Iterator[tuple
 def serve(args: Any) -> int:
     """Run a server from parsed `oal mockbus` arguments (blocks until SIGINT/SIGTERM)."""
     ids = parse_ids(args.ids)
+    if args.latency_ms and not args.wire_time:
+        raise ValueError("--latency-ms needs --wire-time (latency is part of the wire-time emulation)")
+    if args.latency_ms < 0:
+        raise ValueError(f"--latency-ms must be >= 0, got {args.latency_ms}")
+    baud_value = baud_register(args.baud)  # the servos' EEPROM 4 matches the bus rate
     missing = set(parse_ids(args.missing)) if args.missing else set()
     bus = MockBus(ids, seed=args.seed, initial_ticks=args.initial_ticks)
     bus.faults.missing = missing
@@ -537,6 +542,7 @@ def serve(args: Any) -> int:
     for s in bus.servos:
         s.external_overload = s.id in set(parse_ids(args.overload or ""))
         s.overheated = s.id in set(parse_ids(args.overheat or ""))
+        s.table.set("baud_rate", baud_value)
         if s.id in set(parse_ids(args.wrong_model or "")):
             s.table.set("model_number", OTHER_MODEL)
     server = MockBusServer(bus, baud=args.baud, wire_time=args.wire_time, latency_s=args.latency_ms / 1000.0,
