@@ -50,7 +50,8 @@ def _params_file(tmp_path, **params) -> str:
     return str(path)
 
 
-def _run_bridge(ros, tmp_path, cfg: ServerConfig, want: int = 200, timeout: float = 25.0, **extra):
+def _run_bridge(ros, tmp_path, cfg: ServerConfig, want: int = 200, timeout: float = 25.0,
+                stop_sig: int = signal.SIGINT, silent_check: bool = False, **extra):
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseStamped
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -75,13 +76,20 @@ def _run_bridge(ros, tmp_path, cfg: ServerConfig, want: int = 200, timeout: floa
             # Let the bridge publish what it still holds, and one more diagnostics message.
             n_diag = len(diags)
             spin_until(ex, lambda: len(diags) >= n_diag + 3, 5.0)
-            proc.send_signal(signal.SIGINT)
+            if silent_check:  # Motive gone quiet: "connected but no frames" is an error, not silence
+                assert spin_until(ex, lambda: _level(diags[-1]) == 2, 5.0), _diag(diags[-1])
+            proc.send_signal(stop_sig)
             out, _ = proc.communicate(timeout=10)
             assert proc.returncode == 0, out
             assert "Traceback" not in out, out
     finally:
         server.stop()
     return server, clouds, poses, diags
+
+
+def _level(arr) -> int:
+    lvl = next(s.level for s in arr.status if s.name == "mocap_bridge: natnet")
+    return lvl[0] if isinstance(lvl, bytes) else int(lvl)  # rclpy maps the byte field to bytes
 
 
 def _diag(arr) -> dict[str, str]:
@@ -127,7 +135,7 @@ def _check_against_sent(server, clouds, poses, labeled: bool = True):
 def test_installed_bridge_with_params_file_faults_and_diagnostics(ros, tmp_path):
     faults = Faults(drop_probability=0.03, occlude_probability=0.01, seed=5)
     cfg = ServerConfig(version="4.1", rate_hz=240, faults=faults)
-    server, clouds, poses, diags = _run_bridge(ros, tmp_path, cfg, want=300)
+    server, clouds, poses, diags = _run_bridge(ros, tmp_path, cfg, want=300, silent_check=True)
     numbers = _check_against_sent(server, clouds, poses)
     dropped_between = sum(1 for s in server.log if not s.sent and numbers[0] < s.frame_number < numbers[-1])
     assert dropped_between > 0
@@ -152,7 +160,7 @@ def test_installed_bridge_multicast(ros, tmp_path):
     if not ok:
         pytest.fail(f"multicast on loopback does not work here: {why}")
     cfg = ServerConfig(version="4.1", rate_hz=240, multicast=True, data_port=free_udp_port())
-    server, clouds, poses, diags = _run_bridge(ros, tmp_path, cfg, want=120)
+    server, clouds, poses, diags = _run_bridge(ros, tmp_path, cfg, want=120, stop_sig=signal.SIGTERM)
     _check_against_sent(server, clouds, poses)
 
 
