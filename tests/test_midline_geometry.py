@@ -197,3 +197,25 @@ def test_chain_fit_recovers_the_joint_angles_the_curve_only_estimates():
     valid[:4] = False
     with pytest.raises(MidlineError, match="at least 5 valid markers"):
         fit_chain(p, S, CHAIN, valid)
+
+
+def test_trusted_fast_path_agrees_with_the_full_assignment():
+    from oal_tracking.midline import continuity_order
+
+    rng = np.random.default_rng(9)
+    tr = MarkerTracker(S, max_jump_m=0.04)
+    prev = markers_of(np.full(6, 0.3))
+    tr.order(prev, trusted=True)
+    fast = 0
+    for k in range(300):
+        r = np.clip(0.3 + 0.4 * np.sin(0.05 * k + np.arange(6)), -1.2, 1.2)  # curling and uncurling
+        cur = markers_of(r, (0.002 * k, 0.0, 0.01 * k)) + rng.normal(0, 0.004, (8, 3))
+        ok = rng.random(8) > 0.05
+        full = continuity_order(cur, ok, tr.last, tr.max_jump_m, tr.age + 1)
+        fast += tr._identity_is_forced(cur, ok)
+        o = tr.order(cur, ok, trusted=True)
+        expect = full.indices.copy()
+        free = (expect < 0) & ok & ~np.isin(np.arange(8), expect)
+        expect[free] = np.arange(8)[free]
+        assert o.indices.tolist() == expect.tolist(), k
+    assert 50 < fast < 300  # both paths were exercised

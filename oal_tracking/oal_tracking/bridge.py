@@ -26,7 +26,7 @@ import numpy as np
 from . import natnet as nn
 from .frames import motive_to_ros
 from .midline import MarkerTracker, centroid, heading
-from .midline_cloud import Midline, make_midline
+from .midline_cloud import Midline
 
 
 class BridgeConfigError(ValueError):
@@ -91,6 +91,7 @@ class MidlineExtractor:
         config.check()
         self.config = config
         self.tracker = MarkerTracker(np.asarray(config.marker_s_m), config.max_jump_m, config.head_direction)
+        self._s = np.asarray(config.marker_s_m, dtype=float)
 
     def reset(self) -> None:
         self.tracker.reset()
@@ -155,10 +156,12 @@ class MidlineExtractor:
             sel = np.where(o.indices >= 0, o.indices, 0)
             slot_ids = np.where(o.indices >= 0, ids[sel] if len(ids) else -1, -1)
             slot_res = np.where(o.indices >= 0, res[sel] if len(res) else np.nan, np.nan)
-        mid = make_midline(slot_pos, slot_ok, frame.frame_number, slot_ids, slot_res)
-        s = np.asarray(cfg.marker_s_m)
+        # Built here from arrays of the right shapes and types (NaN where not seen), so the
+        # checks of make_midline are not repeated at 360 FPS.
+        mid = Midline(slot_pos, slot_ok, np.asarray(slot_ids, dtype=np.int32),
+                      np.asarray(slot_res, dtype=np.float32), int(frame.frame_number))
         return MidlineResult(mid, ordered, reordered, reason, centroid(mid.positions, mid.valid),
-                             heading(mid.positions, s, mid.valid))
+                             heading(mid.positions, self._s, mid.valid))
 
 
 def yaw_quaternion(yaw: float) -> tuple[float, float, float, float]:

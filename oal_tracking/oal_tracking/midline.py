@@ -177,7 +177,9 @@ class MarkerTracker:
         n = self.s.size
         if trusted and p.shape[0] != n:
             raise MidlineError(f"trusted order needs exactly {n} points, got {p.shape[0]}")
-        if not np.isfinite(self.last).all(axis=1).any():
+        if trusted and self._identity_is_forced(p, ok):
+            res = Ordering(np.where(ok, np.arange(n), -1), True)
+        elif not np.isfinite(self.last).all(axis=1).any():
             if trusted:
                 res = Ordering(np.where(ok, np.arange(n), -1), True)
             else:
@@ -209,6 +211,24 @@ class MarkerTracker:
             self.age[seen] = 0
             self.age[~seen] += 1
         return res
+
+    def _identity_is_forced(self, p: np.ndarray, ok: np.ndarray) -> bool:
+        """True when continuity cannot give anything but the labeled order (the common case).
+
+        Every slot was seen in the previous frame, every seen marker moved at most the gate
+        from its own slot, and the slots' last positions are more than two gates apart: then
+        any other slot is farther than the gate from each marker, so the gated assignment is
+        the identity (the full assignment would return the same).
+        """
+        if self.age.any() or not np.isfinite(self.last).all():
+            return False
+        d = p[:, :2] - self.last[:, :2]
+        if not ((d[ok] ** 2).sum(axis=1) <= self.max_jump_m ** 2).all():
+            return False
+        q = self.last[:, :2]
+        pair = ((q[:, None, :] - q[None, :, :]) ** 2).sum(axis=2)
+        np.fill_diagonal(pair, np.inf)
+        return bool(pair.min() > (2.0 * self.max_jump_m) ** 2)
 
     def apply(self, points: np.ndarray, ordering: Ordering) -> tuple[np.ndarray, np.ndarray]:
         """(N, 3) positions in slot order (NaN where not seen) and (N,) validity."""
