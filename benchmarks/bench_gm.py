@@ -25,13 +25,16 @@ from scipy.optimize import fsolve
 from oal_gait.connection import Model, connection_grid
 
 
-def best_time(fn, repeat: int) -> tuple[float, object]:
-    best, out = math.inf, None
+def best_time(fn, repeat: int) -> tuple[float, float, object]:
+    """Best wall-clock and best CPU (process) time over ``repeat`` runs, and the last result."""
+    best_wall = best_cpu = math.inf
+    out = None
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        w0, c0 = time.perf_counter(), time.process_time()
         out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
+        best_wall = min(best_wall, time.perf_counter() - w0)
+        best_cpu = min(best_cpu, time.process_time() - c0)
+    return best_wall, best_cpu, out
 
 
 class PaperPointSolver:
@@ -154,23 +157,24 @@ def main(argv: list[str]) -> int:
     viscous = Model.default(ground="viscous")
     coulomb = Model.default(ground="coulomb")
     connection_grid(viscous, small[:3], small[:3])  # warm-up (imports, caches)
-    t_visc, _ = best_time(lambda: connection_grid(viscous, big, big), repeat)
-    t_coul, _ = best_time(lambda: connection_grid(coulomb, big, big), repeat)
-    t_ours, ours = best_time(lambda: connection_grid(coulomb, small, small), repeat)
+    t_visc, c_visc, _ = best_time(lambda: connection_grid(viscous, big, big), repeat)
+    t_coul, c_coul, _ = best_time(lambda: connection_grid(coulomb, big, big), repeat)
+    t_ours, c_ours, ours = best_time(lambda: connection_grid(coulomb, small, small), repeat)
 
     ref_solver = PaperPointSolver(coulomb)
-    t0 = time.perf_counter()
-    ref, retries, failures = ref_solver.grid(small, small)
-    t_ref = time.perf_counter() - t0
+    t_ref, c_ref, (ref, retries, failures) = best_time(lambda: ref_solver.grid(small, small), 1)
     diff = float(np.abs(ref - ours.A).max())
 
     print(f"model: robot ({coulomb.chain.n_links} links, {coulomb.chain.elements_per_link} elements/link), "
           f"serpenoid f_s=0.5, com-mean frame, shape space [-pi/2, pi/2]^2; coulomb {coulomb.ground}")
-    print(f"{'case':<44} {'engine (s)':>11} {'reference (s)':>14} {'ratio':>8}")
-    print(f"{'101x101 viscous connection grid':<44} {t_visc:11.3f} {'-':>14} {'-':>8}")
-    print(f"{'101x101 dry-friction connection grid':<44} {t_coul:11.3f} {'-':>14} {'-':>8}")
+    print(f"engine: best of {repeat}; reference: one run. Wall-clock and CPU (process) seconds.")
+    print(f"{'case':<40} {'engine wall':>11} {'cpu':>7} {'reference wall':>15} {'cpu':>8} "
+          f"{'ratio wall':>10} {'cpu':>6}")
+    print(f"{'101x101 viscous connection grid':<40} {t_visc:11.3f} {c_visc:7.3f}")
+    print(f"{'101x101 dry-friction connection grid':<40} {t_coul:11.3f} {c_coul:7.3f}")
     label = f"{n_ref}x{n_ref} dry friction vs per-point fsolve"
-    print(f"{label:<44} {t_ours:11.3f} {t_ref:14.3f} {t_ref / t_ours:7.1f}x")
+    print(f"{label:<40} {t_ours:11.3f} {c_ours:7.3f} {t_ref:15.3f} {c_ref:8.3f} {t_ref / t_ours:9.1f}x "
+          f"{c_ref / c_ours:5.1f}x")
     print(f"max |A_engine - A_fsolve| = {diff:.2e} over {n_ref * n_ref} points; fsolve from zero failed "
           f"{retries} times (retried from neighbours' answers / spin guesses), {failures} never converged")
     ok = diff <= 1e-6

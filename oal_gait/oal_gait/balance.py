@@ -306,27 +306,29 @@ def solve_body_velocity(chain: Chain, ground: GroundModel, r: np.ndarray, rdot: 
     free = [i for i, a in enumerate(AXES) if a not in fixed_t]
     fixed_idx = [AXES.index(a) for a in fixed_t]
     scale = _scales(chain, ground)
-    xi = _linear_solve(t, ground.coefficients, free)
     iters = 1
-    if ground.is_linear:
+    w: np.ndarray | None = None
+    if ground.is_linear or not free:
+        xi = _linear_solve(t, ground.coefficients, free)
         w, _ = _wrench(ground, t, xi, jacobian=False)
         res = np.max(np.abs(w[:, free] / scale[free]), axis=-1) if free else np.zeros(n)
-    elif free:
+    else:
         assert isinstance(ground, CoulombFriction)
-        if xi0 is not None:
+        if xi0 is None:  # start from the viscous solution with the same anisotropy
+            xi = _linear_solve(t, ground.coefficients, free)
+        else:
             start = np.broadcast_to(np.asarray(xi0, dtype=float), batch + (3,)).reshape(n, 3)
             if not np.all(np.isfinite(start)):
                 raise ValueError("initial guess xi0 contains NaN or infinite values")
+            xi = np.zeros((n, 3))
             xi[:, free] = start[:, free]
         xi, res, iters = _newton(ground, t, xi, free, scale, tol, max_iter)
         stalled = np.nonzero(~(res <= tol))[0]
         if stalled.size:
             xb, rb, it2 = _continuation(ground, t.take(stalled), xi[stalled], free, scale, tol, max_iter)
             xi[stalled], res[stalled], iters = xb, rb, iters + it2
-        w, _ = _wrench(ground, t, xi, jacobian=False)
-    else:
-        w, _ = _wrench(ground, t, xi, jacobian=False)
-        res = np.zeros(n)
+        if fixed_idx:  # the reactions need the fixed rows of W at the solution
+            w, _ = _wrench(ground, t, xi, jacobian=False)
     limit = tol if not ground.is_linear else 1e-9
     converged = np.isfinite(res) & (res <= limit) & np.all(np.isfinite(xi), axis=-1)
     if strict and not np.all(converged):
@@ -335,7 +337,7 @@ def solve_body_velocity(chain: Chain, ground: GroundModel, r: np.ndarray, rdot: 
         raise BalanceError(
             f"force balance did not converge at {bad} of {n} points (worst normalised residual {worst:.3g}, "
             f"tolerance {limit:g}, {iters} Newton iterations); try a larger friction regularisation eps")
-    reaction = -w[:, fixed_idx]
+    reaction = -w[:, fixed_idx] if w is not None else np.zeros((n, 0))
     return BalanceSolution(
         xi=xi.reshape(batch + (3,)),
         reaction=reaction.reshape(batch + (len(fixed_idx),)),
