@@ -343,3 +343,11 @@ def test_wire_time_emulation(tmp_path, monkeypatch):
         # 41 bytes each: the emulated wire takes them no faster than 0.41 ms apart
         assert len(syncs) == 200 and min(gaps) >= 0.41e-3 - 3e-6  # trace stamps have 1 us resolution
         port.closePort()
+
+
+def test_link_never_replaces_a_real_file(tmp_path):
+    precious = tmp_path / "ttyUSB0"
+    precious.write_text("not a symlink")
+    with pytest.raises(RuntimeError, match="not a symlink"):
+        MockBusProcess(["--ids", "1"], link=precious)
+    assert precious.read_text() == "not a symlink"

@@ -288,8 +288,12 @@ class MockBusServer:
         tty.setraw(self.slave)  # raw: no echo, no line discipline, 8 bit clean
         self.pty_path = os.ttyname(self.slave)
         if self.link:
-            if self.link.is_symlink() or self.link.exists():
-                self.link.unlink()
+            if self.link.is_symlink():
+                self.link.unlink()  # a stale link of an earlier run
+            elif self.link.exists():
+                os.close(self.master)
+                os.close(self.slave)
+                raise ValueError(f"--link {self.link}: exists and is not a symlink; not replacing it")
             self.link.symlink_to(self.pty_path)
         self.parser = p1.PacketParser()
         self.vanished = False
