@@ -112,6 +112,7 @@ def _newton(fn: WrenchFn, g_s: np.ndarray, b_s: np.ndarray, xi0: np.ndarray, tol
         except np.linalg.LinAlgError:
             step = np.linalg.lstsq(jac, -r, rcond=None)[0]
         alpha = 1.0
+        accepted = False
         for _ls in range(30):
             xi_t, lam_t = xi + alpha * step[:d], lam + alpha * step[d:]
             w_t, dw_t = fn(xi_t)
@@ -122,8 +123,11 @@ def _newton(fn: WrenchFn, g_s: np.ndarray, b_s: np.ndarray, xi0: np.ndarray, tol
                 alpha *= 0.5
                 continue
             if m_t <= (1.0 - 1e-4 * alpha) * merit or n_t <= tol:  # Armijo on |r|^2
+                accepted = True
                 break
             alpha *= 0.5
+        if not accepted:  # no descent along the Newton direction: fail here, never take a bad point
+            return xi, lam, norm, False
         xi, lam, w, dw, r, norm, merit = xi_t, lam_t, w_t, dw_t, r_t, n_t, m_t
     return xi, lam, norm, norm <= tol
 
