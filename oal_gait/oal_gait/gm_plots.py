@@ -50,7 +50,7 @@ def plot_connection_fields(grid: ConnectionGrid, path: str | Path, title: str = 
         fig.colorbar(mesh, ax=ax, label=f"|A^{row}|  (per rad of shape)")
         s = (slice(None, None, step1), slice(None, None, step2))
         ax.quiver(w1[s], w2[s], u[s], v[s], color="white", angles="xy", pivot="mid")
-        ax.set_title(f"connection vector field A^{row} ({ROW_LABELS[row]})")
+        ax.set_title(f"A^{row}: {ROW_LABELS[row]} row")
         ax.set_xlabel("w1 (rad)")
         ax.set_ylabel("w2 (rad)")
         ax.set_aspect("equal")
