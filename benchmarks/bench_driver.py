@@ -51,6 +51,16 @@ def run_mode(mode: str, seconds: float, latency_ms: float, latency_timer_ms: int
             bus.open()
             ctrl = Controller(bus, read_mode=mode, health_every=0)
             ctrl.start(startup_speed_rad_s=5.0, control_speed_rad_s=0.0, settle_timeout_s=5.0, log=lambda m: None)
+            read_times: list[float] = []
+            plain_read = bus.read_feedback
+
+            def timed_read(sid: int, retries: int | None = None) -> object:
+                t = time.perf_counter()
+                fb = plain_read(sid, retries)
+                read_times.append(time.perf_counter() - t)
+                return fb
+
+            bus.read_feedback = timed_read  # type: ignore[method-assign]
             retries0 = sum(c.retries for c in bus.counters.values())
             fails0 = sum(c.failures for c in bus.counters.values())
             t_start = time.time()
@@ -79,6 +89,7 @@ def run_mode(mode: str, seconds: float, latency_ms: float, latency_timer_ms: int
         "median_ms": 1e3 * statistics.median(periods),
         "wire_std_ms": 1e3 * statistics.pstdev(half) if half else float("nan"),
         "cycles": len(stamps), "retries": retries, "failures": fails,
+        "read_median_ms": 1e3 * statistics.median(read_times) if read_times else float("nan"),
         "wall_s": t_end - t_start,
     }
 
@@ -108,6 +119,10 @@ def main(argv: list[str]) -> int:
         period = 1e3 / achieved if mode == "none" else r["median_ms"]
         print(f"{label:22} {nbytes:5d} {1 / limit_s:9.1f} {achieved:11.1f} {achieved * limit_s:6.2f} "
               f"{period:9.3f} {jitter:9.3f} {r['p99_ms']:7.3f} {r['retries']:7d} {r['failures']:5d}")
+        if mode != "none":
+            wire_read = (READ_INSTRUCTION_BYTES + STATUS_OVERHEAD + 6) * 10 / BAUD * 1e3
+            print(f"{'':22} one READ (with retries): median {r['read_median_ms']:.3f} ms; "
+                  f"physical {wire_read + a.latency_ms:.3f} ms ({wire_read:.2f} wire + {a.latency_ms:g} latency)")
         if mode == "none":
             print(f"{'':22} host loop (writes into the pty buffer): {r['host_hz']:.0f} Hz; "
                   "achieved = rate the emulated wire carried (steady state)")
