@@ -11,6 +11,7 @@ PKGS   := oal_gait oal_driver oal_tracking
 PKG_SRC := $(shell find $(PKGS) config -type f \( -name '*.py' -o -name '*.xml' -o -name '*.cfg' -o -name '*.yaml' \) -not -path '*/__pycache__/*' 2>/dev/null)
 export PATH := $(BIN):$(PATH)
 PYTEST_ARGS ?=
+DEMO_ARGS ?=
 
 .PHONY: all setup ws test demo lint typecheck bench clean
 
@@ -43,7 +44,7 @@ test: $(STAMPS)/ws
 	$(BIN)/python -m pytest tests $(PYTEST_ARGS)
 
 demo: $(STAMPS)/ws
-	$(BIN)/oal robot
+	$(BIN)/oal demo $(DEMO_ARGS)
 
 lint: $(STAMPS)/venv
 	$(BIN)/ruff check .

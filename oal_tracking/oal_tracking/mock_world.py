@@ -132,8 +132,10 @@ class MockWorld:
         self._last: tuple[float, np.ndarray] | None = None
         self._csv = csv.writer(truth_csv) if truth_csv is not None else None
         if self._csv is not None:
+            n_markers = len(robot.marker_s_m)
             self._csv.writerow(["t", "x", "y", "heading", "n_contacts", "min_gap_m",
-                                *[f"r{j.name.split('_')[-1]}" for j in robot.yaw_joints]])
+                                *[f"r{j.name.split('_')[-1]}" for j in robot.yaw_joints],
+                                *[f"m{k}_{c}" for k in range(1, n_markers + 1) for c in "xy"]])
 
     def apply(self, reading: ServoReading) -> StepResult | None:
         """Advance the body to this servo reading (the first one only sets the shape)."""
@@ -155,6 +157,9 @@ class MockWorld:
         for k in range(n):
             r_start = r0 + rdot * (k * h)
             result = self.world.step(r_start + 0.5 * h * rdot, rdot, h, r_start=r_start)
+        if not np.all(np.isfinite(self.world.state.pose)):
+            raise MockWorldError(f"the simulated body left the plane of numbers at t={reading.t:.3f}: "
+                                 f"pose {self.world.state.pose.tolist()}")
         self._last = (reading.t, r)
         self.world.set_shape(r)
         self.steps += 1
@@ -165,7 +170,8 @@ class MockWorld:
                 pose = result.pose
                 gap = result.min_gap if math.isfinite(result.min_gap) else ""
                 self._csv.writerow([f"{reading.t:.6f}", f"{pose[0]:.6f}", f"{pose[1]:.6f}", f"{pose[2]:.6f}",
-                                    int(np.count_nonzero(result.force > 0)), gap, *[f"{x:.5f}" for x in r]])
+                                    int(np.count_nonzero(result.force > 0)), gap, *[f"{x:.5f}" for x in r],
+                                    *[f"{v:.6f}" for v in self.world.markers().reshape(-1)]])
         return result
 
     def run(self, listener: ServoStateListener, stop: threading.Event, idle_timeout_s: float = 0.5) -> None:

@@ -1,0 +1,101 @@
+"""The closed-loop demo end to end (shortened): every node, a real bag, the analysis.
+
+Checks against independent facts: the bag is read back with the `mcap` reader (not the
+project's own), the midline in the bag matches the simulator's ground-truth markers, the
+joint commands in the bag are the gait's closed form at their stamps, and the report's
+numbers agree with the simulated motion.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+
+from oal_tracking.midline_cloud import unpack_midline
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+OAL = Path(sys.executable).with_name("oal")
+TOPICS = {"/joint_commands", "/joint_states", "/mocap/midline", "/mocap/body_pose", "/gait_state", "/diagnostics"}
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo")
+    res = subprocess.run([str(OAL), "demo", "--cycles", "1", "--period", "3", "--ramp", "0.5", "--out", str(out),
+                          "--name", "run", "--json"], capture_output=True, text=True, timeout=240)
+    assert res.returncode == 0, res.stderr[-4000:]
+    return json.loads(res.stdout)
+
+
+def _read_bag(bag: Path):
+    messages: dict[str, list] = {}
+    for path in sorted(bag.glob("*.mcap")):
+        with open(path, "rb") as fh:
+            reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+            for _schema, channel, message, decoded in reader.iter_decoded_messages():
+                messages.setdefault(channel.topic, []).append((message.log_time, decoded))
+    return messages
+
+
+def test_bag_holds_every_topic_of_the_trial(demo):
+    bag = Path(demo["bag"])
+    assert (bag / "metadata.yaml").is_file()
+    msgs = _read_bag(bag)
+    assert TOPICS <= set(msgs), f"missing {TOPICS - set(msgs)}"
+    duration = 3.0 + 2 * 0.5  # one cycle plus ramps
+    assert len(msgs["/mocap/midline"]) >= 0.8 * 120 * duration
+    assert len(msgs["/joint_commands"]) >= 0.8 * 50 * duration
+    names = list(msgs["/joint_commands"][0][1].name)
+    assert names == [f"joint_{k}" for k in (1, 3, 5, 7, 9, 11)]
+
+
+def test_commanded_joints_follow_the_gait_closed_form(demo):
+    from oal_gait import gaitpaths, modes
+
+    msgs = _read_bag(Path(demo["bag"]))
+    states = [{kv.key: kv.value for kv in m.status[0].values} for _, m in msgs["/gait_state"]]
+    assert any(s["state"] == "running" for s in states) and states[-1]["state"] == "idle"
+    basis = modes.serpenoid_basis(6, 0.5)
+    # sparse_ellipse: the paper's sparse-obstacle template phi = theta = pi/4
+    phases = np.linspace(0, 2 * math.pi, 721)
+    family = gaitpaths.ellipse(phases, 1.0, math.pi / 4, math.pi / 4) @ basis.T
+    running = [np.array(m.position) for _, m in msgs["/joint_commands"]]
+    peak = max(np.max(np.abs(p)) for p in running)
+    # every full-amplitude command lies on the closed-form gait (scaled by its amplitude)
+    amp = peak / np.max(np.abs(family))
+    dist = [np.min(np.linalg.norm(family * amp - p, axis=1)) for p in running if np.max(np.abs(p)) > 0.99 * peak]
+    assert dist and max(dist) < 1e-3 * max(peak, 1.0) + 2e-3
+
+
+def test_mocap_midline_matches_the_simulated_body(demo):
+    msgs = _read_bag(Path(demo["bag"]))
+    _, last = msgs["/mocap/midline"][-1]
+    cloud = unpack_midline(last)
+    with open(demo["truth_csv"]) as fh:
+        rows = list(csv.DictReader(fh))
+    truth = np.array([[float(rows[-1][f"m{k}_{c}"]) for c in "xy"] for k in range(1, 9)])
+    assert cloud.valid.all()
+    np.testing.assert_allclose(cloud.positions[:, :2], truth, atol=2e-3)  # the robot rests straight at the end
+
+
+def test_report_numbers_agree_with_the_simulation(demo):
+    assert demo["cycles"] == 1
+    with open(demo["truth_csv"]) as fh:
+        rows = list(csv.DictReader(fh))
+    body_length = 0.72
+    start = np.array([float(rows[0]["x"]), float(rows[0]["y"])])
+    end = np.array([float(rows[-1]["x"]), float(rows[-1]["y"])])
+    sim_bl = np.linalg.norm(end - start) / body_length
+    assert math.isfinite(demo["displacement_per_cycle_bl"])
+    assert abs(abs(demo["displacement_per_cycle_bl"]) - sim_bl) < 0.05 + 0.5 * sim_bl
+    assert Path(demo["report"]).is_file()
