@@ -77,7 +77,7 @@ class GroundTerms:
         g[:, 0, 0], g[:, 0, 1], g[:, 0, 2] = c, s, s * px - c * py
         g[:, 1, 0], g[:, 1, 1], g[:, 1, 2] = -s, c, c * px + s * py
         self.g = g
-        self.g2 = g.reshape(-1, 3)  # (2E, 3) rows t_e, n_e
+        self.gt, self.gn = g[:, 0, :].copy(), g[:, 1, :].copy()  # (E, 3) each
         self.h = np.stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1]], axis=-1)
         self.length = np.asarray(pts.length, dtype=float)
         self.ground = ground
@@ -87,9 +87,12 @@ class GroundTerms:
         return self.g @ xi + self.h
 
     def wrench(self, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        u = self.velocities(xi)
-        f, jf = self.ground.force_and_jacobian(u, self.length)
-        return self.g2.T @ f.reshape(-1), self.g2.T @ np.matmul(jf, self.g).reshape(-1, 3)
+        gt, gn = self.gt, self.gn
+        ft, fn, j00, j01, j10, j11 = self.ground.force_components(
+            gt @ xi + self.h[:, 0], gn @ xi + self.h[:, 1], self.length, True)
+        w = gt.T @ ft + gn.T @ fn
+        dw = gt.T @ (j00[:, None] * gt + j01[:, None] * gn) + gn.T @ (j10[:, None] * gt + j11[:, None] * gn)
+        return w, dw
 
     def viscous_guess(self) -> np.ndarray:
         """Body velocity of the unconstrained balance with linear drag of the same coefficients.
@@ -351,22 +354,23 @@ class World:
     @staticmethod
     def _robust_solve(terms: GroundTerms, g: np.ndarray, b: np.ndarray, xi0: np.ndarray,
                       warm: np.ndarray | None, eps: float, fscale: float) -> ContactSolution:
-        """The contact solve: the active-set method (from the warm and the viscous start
-        points), then semismooth Newton on the soft-contact equation, then exhaustive search
-        (dry friction's regularised kink can stall one Newton run; another gets through)."""
+        """The contact solve: for soft contacts semismooth Newton on the soft-contact equation
+        (lcp.solve_compliant), else or if it stalls the active-set method (from the warm and
+        the viscous start points), then exhaustive search (dry friction's regularised kink can
+        stall one Newton run; another gets through). Both solve the same conditions."""
         last: Exception | None = None
+        if eps > 0 and g.shape[1]:  # soft contacts: one semismooth Newton on xi settles every contact
+            for start in (xi0, terms.viscous_guess()):
+                try:
+                    return solve_compliant(terms.wrench, g, b, start, eps, tol=NEWTON_TOL * fscale)
+                except ContactSolveError as exc:
+                    last = exc
         for start in (xi0, terms.viscous_guess()):
             try:
                 return solve_contacts(terms.wrench, g, b, start, warm, compliance=eps, tol=NEWTON_TOL * fscale,
                                       fallback=False)
             except ContactSolveError as exc:
                 last = exc
-        if eps > 0 and g.shape[1]:
-            for start in (xi0, terms.viscous_guess()):
-                try:
-                    return solve_compliant(terms.wrench, g, b, start, eps, tol=1e-7 * fscale)
-                except ContactSolveError as exc:
-                    last = exc
         if g.shape[1] <= 8:
             return solve_contacts(terms.wrench, g, b, terms.viscous_guess(), warm, compliance=eps,
                                   tol=1e-7 * fscale)
