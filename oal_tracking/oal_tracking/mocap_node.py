@@ -88,6 +88,8 @@ class MocapBridge(Node):
         self.unordered = 0
         self.reordered = 0
         self.no_pose = 0
+        self.extract_errors = 0
+        self._last_faults = (0, 0)  # (dropped, bad packets) at the last diagnostics
         self.latency_motive_s = math.nan
         self.latency_system_s = math.nan
         self.last_publish = 0.0
@@ -138,6 +140,11 @@ class MocapBridge(Node):
                     if not self.context.ok():
                         return
                     raise
+                except (ValueError, IndexError) as exc:  # a frame the extractor cannot use: count, go on
+                    with self._lock:
+                        self.extract_errors += 1
+                    self.get_logger().error(f"frame {rf.frame.frame_number} not published: {exc}",
+                                            throttle_duration_sec=5.0)
 
     def _publish(self, rf) -> None:  # type: ignore[no-untyped-def]
         res = self.extractor.extract(rf.frame)
@@ -180,7 +187,8 @@ class MocapBridge(Node):
                 "oversized": st.oversized, "unsupported": st.unsupported, "unexpected": st.unexpected,
                 "restarts": st.restarts, "handshakes": st.handshakes, "last_frame_number": st.last_frame_number,
                 "occluded_markers": self.occluded_last, "occluded_marker_frames_total": self.occluded_total,
-                "unordered_frames": self.unordered, "swaps_corrected": self.reordered, "frames_without_pose": self.no_pose,
+                "unordered_frames": self.unordered, "extract_errors": self.extract_errors,
+                "swaps_corrected": self.reordered, "frames_without_pose": self.no_pose,
                 "latency_motive_ms": f"{self.latency_motive_s * 1e3:.3f}",
                 "latency_system_ms": f"{self.latency_system_s * 1e3:.3f}",
                 "seconds_since_last_frame": f"{age:.3f}",
@@ -190,10 +198,12 @@ class MocapBridge(Node):
             status.level, status.message = DiagnosticStatus.ERROR, "no SERVERINFO: Motive not answering CONNECT"
         elif age > 1.0:
             status.level, status.message = DiagnosticStatus.ERROR, "connected but no frames"
-        elif self.occluded_last or st.dropped or st.bad_packets:
-            status.level, status.message = DiagnosticStatus.WARN, "streaming with occlusions/drops/bad packets"
+        elif self.occluded_last or (st.dropped, st.bad_packets) != self._last_faults:
+            status.level, status.message = DiagnosticStatus.WARN, \
+                "streaming; occluded markers, dropped frames or bad packets since the last report"
         else:
             status.level, status.message = DiagnosticStatus.OK, "streaming"
+        self._last_faults = (st.dropped, st.bad_packets)
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
