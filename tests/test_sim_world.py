@@ -159,3 +159,33 @@ def test_world_input_errors() -> None:
         World(ROBOT, arena, "coulomb", start_pose=(arena.posts[0, 0] - 0.3 * BL, arena.posts[0, 1], 0.0))
     with pytest.raises(WorldError, match="ground must be"):
         World(ROBOT, arena, 3.0)  # type: ignore[arg-type]
+
+
+def test_trial_metrics_on_a_constructed_record() -> None:
+    """tau/T, contact intervals and attack angle against hand-computed values."""
+    from oal_gait.world import TrialRecord
+
+    n, period = 8, 1.0
+    t = np.linspace(-0.25, 1.75, n + 1)  # dt = 0.25, cycles start at t = 0
+    pose = np.zeros((n + 1, 3))
+    pose[:, 0] = 0.1 * (t - t[0])
+    links = np.zeros((n + 1, 7, 3))
+    links[:, 0, 2] = np.deg2rad(30.0)  # head link 30 degrees off the forward axis (+x)
+    links[6, 0, 2] = np.deg2rad(-150.0)  # an axis, not a direction: still 30 degrees
+
+    def c(posts: list[int]) -> dict[str, np.ndarray]:
+        k = len(posts)
+        return {"link": np.ones(k, int), "kind": np.zeros(k, int), "obstacle": np.array(posts, int),
+                "force": np.ones(k), "point": np.zeros((k, 2))}
+
+    contacts = [c([9]), c([]), c([1]), c([1, 2]), c([2]), c([]), c([3]), c([])]
+    rec = TrialRecord(t=t, pose=pose, r=np.zeros((n + 1, 6)), links=links, xi=np.zeros((n, 3)),
+                      ground_power=np.zeros(n), min_gap=np.full(n + 1, np.inf), contacts=contacts,
+                      marker_t=np.zeros(0), markers=np.zeros((0, 8, 2)), period_s=period, cycles=1,
+                      ramp_s=0.25, frame="com-mean", solver_counts={})
+    # the ramp step (post 9) does not count; post 1 steps 2-3, post 2 steps 3-4, post 3 step 6
+    assert rec.post_contact_intervals() == [(1, 2, 3), (2, 3, 4), (3, 6, 6)]
+    assert rec.contact_fraction() == pytest.approx(np.mean([0.5, 0.5, 0.25]) / period)
+    assert rec.contact_time_fraction() == pytest.approx(4 / 7)
+    assert np.allclose(rec.attack_angles(), np.deg2rad(30.0))
+    assert rec.displacement_per_cycle()[0, 0] == pytest.approx(0.1)
