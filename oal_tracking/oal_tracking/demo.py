@@ -34,7 +34,7 @@ class DemoConfig:
     gait: str = "sparse_ellipse"
     arena: str = "sparse_posts"
     cycles: int = 3
-    period_s: float = 6.0
+    period_s: float = 4.0
     ramp_s: float = 1.0
     seed: int | None = None
     ground: str = "coulomb"

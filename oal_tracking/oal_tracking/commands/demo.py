@@ -15,7 +15,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--gait", default="sparse_ellipse", help="gait name from config/gaits (default: %(default)s)")
     p.add_argument("--arena", default="sparse_posts", help="arena name from config/arenas (default: %(default)s)")
     p.add_argument("--cycles", type=int, default=3, help="gait cycles (default: %(default)s)")
-    p.add_argument("--period", type=float, default=6.0, help="gait period, s (default: %(default)s)")
+    p.add_argument("--period", type=float, default=4.0, help="gait period, s (default: %(default)s)")
     p.add_argument("--ramp", type=float, default=1.0, help="ramp in/out, s (default: %(default)s)")
     p.add_argument("--seed", type=int, default=None, help="seed of a random arena (default: the file's)")
     p.add_argument("--ground", choices=("coulomb", "viscous"), default="coulomb", help="ground model")
