@@ -250,3 +250,24 @@ def test_start_up_sequence_slow_move_to_straight_then_torque(tmp_path):
     assert first[("speed", slow)] < first["straight"] < first["torque"] < first[("speed", fast)]
     pings = [p.servo_id for p in packets[:first[("speed", slow)]] if p.code == p1.PING]
     assert sorted(set(pings)) == list(range(1, 12))
+
+
+def test_parameter_overrides_id_direction_offset_reach_the_bus(tmp_path):
+    trace = tmp_path / "trace"
+    overrides = {"joint_3": {"servo_id": 13, "direction": -1, "offset_ticks": 10}}
+    with MockBusProcess(["--ids", "1-2,4-11,13", "--trace", str(trace)]) as m:
+        bus = make_bus(m.path, overrides=overrides)
+        bus.open()
+        ctrl = Controller(bus, read_mode="yaw")
+        ctrl.start(1.0, 0.0, 5.0, log=lambda m: None)
+        time.sleep(0.05)  # settled to within 2 ticks; let it finish
+        samples, _ = ctrl.cycle()  # still straight
+        ctrl.command(["joint_3"], [0.3])
+        ctrl.cycle()
+        bus.close()
+    _, sw = list(iter_sync_writes(read_trace(trace)))[-1]
+    assert sorted(sw.data) == [1, 2, 4, 5, 6, 7, 8, 9, 10, 11, 13]
+    assert int.from_bytes(sw.data[13], "little") == round(512 + 10 - 0.3 * TICKS_PER_RAD)  # direction -1
+    # joint_3 read back from servo 13: straight (10 ticks off centre) reads as 0 rad
+    j3_sample = next(s for s in samples if s.name == "joint_3")
+    assert abs(j3_sample.position) < 1e-9 and j3_sample.velocity == 0.0
