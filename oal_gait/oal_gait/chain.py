@@ -291,33 +291,6 @@ def element_points(chain: Chain, r: np.ndarray, frame: str | FrameSpec = "head")
     return ElementPoints(x, y, ang, length)
 
 
-def element_shape_velocity(chain: Chain, r: np.ndarray, rdot: np.ndarray, frame: str | FrameSpec = "head"
-                           ) -> tuple[ElementPoints, np.ndarray]:
-    """Elements in the frame, and (..., E, 2) their velocity relative to the frame due to rdot.
-
-    The velocity is that of each material element seen from the body frame (frame held still),
-    expressed in frame coordinates; r and rdot broadcast against each other.
-    """
-    r = check_joint_angles(chain, r)
-    rdot = check_joint_angles(chain, rdot, "joint velocities")
-    r, rdot = np.broadcast_arrays(r, rdot)
-    spec = parse_frame(frame, chain.n_links)
-    kin = _head_kinematics(chain, r)
-    theta_dot, s = _link_rates(chain, kin, rdot)
-    origin, angle = _frame_in_head(chain, kin, spec)
-    origin_dot, angle_dot = _frame_rates_in_head(chain, kin, spec, theta_dot, s)
-    m = chain.elements_per_link
-    th = np.repeat(kin.theta, m, axis=-1)
-    u = np.stack([np.cos(th), np.sin(th)], axis=-1)
-    p_head = np.repeat(kin.mid, m, axis=-2) + chain.element_offsets[:, None] * u
-    v_head = _perp(np.repeat(theta_dot, m, axis=-1)[..., None] * p_head - np.repeat(s, m, axis=-2))
-    p = _to_frame(kin, origin, angle, p_head)
-    v = _rotate(v_head - origin_dot[..., None, :], -angle) - angle_dot[..., None, None] * _perp(p)
-    pts = ElementPoints(p[..., 0], p[..., 1], th - angle[..., None],
-                        np.broadcast_to(chain.element_lengths, p.shape[:-1]))
-    return pts, v
-
-
 def link_shape_velocity(chain: Chain, r: np.ndarray, rdot: np.ndarray, frame: str | FrameSpec = "head"
                         ) -> tuple[LinkPoses, np.ndarray, np.ndarray]:
     """Links in the frame, their midpoint velocities (..., L, 2) and angular rates (..., L)
@@ -340,6 +313,25 @@ def link_shape_velocity(chain: Chain, r: np.ndarray, rdot: np.ndarray, frame: st
     v = _rotate(mid_dot - origin_dot[..., None, :], -angle) - angle_dot[..., None, None] * _perp(p)
     poses = LinkPoses(p[..., 0], p[..., 1], kin.theta - angle[..., None])
     return poses, v, theta_dot - angle_dot[..., None]
+
+
+def element_shape_velocity(chain: Chain, r: np.ndarray, rdot: np.ndarray, frame: str | FrameSpec = "head"
+                           ) -> tuple[ElementPoints, np.ndarray]:
+    """Elements in the frame, and (..., E, 2) their velocity relative to the frame due to rdot.
+
+    The velocity is that of each material element seen from the body frame (frame held still),
+    expressed in frame coordinates; r and rdot broadcast against each other.
+    """
+    poses, v_mid, omega = link_shape_velocity(chain, r, rdot, frame)
+    m = chain.elements_per_link
+    ang = np.repeat(poses.angle, m, axis=-1)
+    d = chain.element_offsets
+    c, s = np.cos(ang), np.sin(ang)
+    pts = ElementPoints(np.repeat(poses.x, m, axis=-1) + d * c, np.repeat(poses.y, m, axis=-1) + d * s, ang,
+                        np.broadcast_to(chain.element_lengths, ang.shape))
+    spin = d * np.repeat(omega, m, axis=-1)  # a point d along a link turning at omega
+    v = np.repeat(v_mid, m, axis=-2) + np.stack([-spin * s, spin * c], axis=-1)
+    return pts, v
 
 
 # ----------------------------------------------------------------------------- world placement

@@ -35,6 +35,21 @@ def _symmetric_limits(data: np.ndarray) -> tuple[float, float]:
     return -m, m
 
 
+def _shape_panel(fig: Figure, ax, w1: np.ndarray, w2: np.ndarray, data: np.ndarray, label: str, title: str,
+                 diverging: bool = True) -> None:
+    """One shape-space panel: the field as colour (zero = white if diverging), colour bar, axes labels."""
+    if diverging:
+        lo, hi = _symmetric_limits(data)
+        mesh = ax.pcolormesh(w1, w2, data.T, shading="auto", cmap="RdBu_r", vmin=lo, vmax=hi)
+    else:
+        mesh = ax.pcolormesh(w1, w2, data.T, shading="auto", cmap="viridis")
+    fig.colorbar(mesh, ax=ax, label=label)
+    ax.set_title(title)
+    ax.set_xlabel("w1 (rad)")
+    ax.set_ylabel("w2 (rad)")
+    ax.set_aspect("equal")
+
+
 def plot_connection_fields(grid: ConnectionGrid, path: str | Path, title: str = "", arrows: int = 21) -> Path:
     """One panel per row of A: arrows (A_row,1, A_row,2) over shape space, colour = |A_row|."""
     fig = Figure(figsize=(15, 4.6))
@@ -45,15 +60,10 @@ def plot_connection_fields(grid: ConnectionGrid, path: str | Path, title: str = 
     for i, row in enumerate(ROWS):
         ax = fig.add_subplot(1, 3, i + 1)
         u, v = grid.A[..., i, 0], grid.A[..., i, 1]
-        mag = np.hypot(u, v)
-        mesh = ax.pcolormesh(grid.w1, grid.w2, mag.T, shading="auto", cmap="viridis")
-        fig.colorbar(mesh, ax=ax, label=f"|A^{row}|  (per rad of shape)")
+        _shape_panel(fig, ax, grid.w1, grid.w2, np.hypot(u, v), f"|A^{row}|  (per rad of shape)",
+                     f"A^{row}: {ROW_LABELS[row]} row", diverging=False)
         s = (slice(None, None, step1), slice(None, None, step2))
         ax.quiver(w1[s], w2[s], u[s], v[s], color="white", angles="xy", pivot="mid")
-        ax.set_title(f"A^{row}: {ROW_LABELS[row]} row")
-        ax.set_xlabel("w1 (rad)")
-        ax.set_ylabel("w2 (rad)")
-        ax.set_aspect("equal")
     if title:
         fig.suptitle(title)
     return _save(fig, path)
@@ -66,14 +76,8 @@ def plot_height_functions(heights: HeightGrid, path: str | Path, title: str = ""
     for i, row in enumerate(ROWS):
         for j, name in enumerate(HEIGHTS):
             ax = fig.add_subplot(3, 3, 3 * i + j + 1)
-            data = heights.field(name)[..., i]
-            lo, hi = _symmetric_limits(data)
-            mesh = ax.pcolormesh(heights.w1, heights.w2, data.T, shading="auto", cmap="RdBu_r", vmin=lo, vmax=hi)
-            fig.colorbar(mesh, ax=ax, label="per rad^2")
-            ax.set_title(f"{HEIGHT_LABELS[name]}, row {row}")
-            ax.set_xlabel("w1 (rad)")
-            ax.set_ylabel("w2 (rad)")
-            ax.set_aspect("equal")
+            _shape_panel(fig, ax, heights.w1, heights.w2, heights.field(name)[..., i], "per rad^2",
+                         f"{HEIGHT_LABELS[name]}, row {row}")
     if title:
         fig.suptitle(title)
     return _save(fig, path)
@@ -111,17 +115,12 @@ def plot_gait_over_height(heights: HeightGrid, gait: np.ndarray, path: str | Pat
     gait = np.asarray(gait, dtype=float)
     fig = Figure(figsize=(6.5, 5.5), layout="constrained")
     ax = fig.add_subplot(1, 1, 1)
-    lo, hi = _symmetric_limits(data)
-    mesh = ax.pcolormesh(heights.w1, heights.w2, data.T, shading="auto", cmap="RdBu_r", vmin=lo, vmax=hi)
-    fig.colorbar(mesh, ax=ax, label=f"{height} row {row} (per rad^2)")
+    _shape_panel(fig, ax, heights.w1, heights.w2, data, f"{height} row {row} (per rad^2)",
+                 title or f"gait over {HEIGHT_LABELS[height]}, row {row}")
     closed = np.vstack([gait, gait[:1]])
     ax.plot(closed[:, 0], closed[:, 1], "k-", lw=2)
     k = max(1, len(gait) // 8)
     for i in range(0, len(gait), k):
         j = (i + 1) % len(gait)
         ax.annotate("", xy=gait[j], xytext=gait[i], arrowprops={"arrowstyle": "->", "color": "k", "lw": 1.5})
-    ax.set_xlabel("w1 (rad)")
-    ax.set_ylabel("w2 (rad)")
-    ax.set_aspect("equal")
-    ax.set_title(title or f"gait over {HEIGHT_LABELS[height]}, row {row}")
     return _save(fig, path)

@@ -44,8 +44,36 @@ def _positive(name: str, value: float) -> float:
     return x
 
 
+class _ElementForceLaw:
+    """Array forms of a law given elementwise by ``force_components`` (vectors (..., 2) = (t, n))."""
+
+    def force_components(self, vt: np.ndarray, vn: np.ndarray, length: np.ndarray, jacobian: bool = True
+                         ) -> tuple[np.ndarray, ...]:
+        raise NotImplementedError
+
+    def _split(self, v: np.ndarray) -> np.ndarray:
+        v = np.asarray(v, dtype=float)
+        if v.ndim == 0 or v.shape[-1] != 2:
+            raise GroundModelError(f"element velocity must be (..., 2) = (v_t, v_n), got shape {v.shape}")
+        return v
+
+    def force(self, v: np.ndarray, length: np.ndarray) -> np.ndarray:
+        """Force (..., 2) in element axes (t, n) for element velocity v (..., 2) in those axes."""
+        v = self._split(v)
+        ft, fn = self.force_components(v[..., 0], v[..., 1], np.asarray(length, dtype=float), jacobian=False)
+        return np.stack(np.broadcast_arrays(ft, fn), axis=-1)
+
+    def force_and_jacobian(self, v: np.ndarray, length: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Force (..., 2) and d force / d v (..., 2, 2)."""
+        v = self._split(v)
+        ft, fn, a, b, c, d = np.broadcast_arrays(
+            *self.force_components(v[..., 0], v[..., 1], np.asarray(length, dtype=float)))
+        jac = np.stack([np.stack([a, b], axis=-1), np.stack([c, d], axis=-1)], axis=-2)
+        return np.stack([ft, fn], axis=-1), jac
+
+
 @dataclass(frozen=True)
-class ViscousDrag:
+class ViscousDrag(_ElementForceLaw):
     """Linear (viscous) drag, tangential and normal coefficients (force per length per speed)."""
 
     c_t: float = 1.0
@@ -71,17 +99,9 @@ class ViscousDrag:
         zero = np.zeros(np.broadcast_shapes(np.shape(vt), np.shape(length)))
         return ft, fn, zero - self.c_t * length, zero, zero, zero - self.c_n * length
 
-    def force(self, v: np.ndarray, length: np.ndarray) -> np.ndarray:
-        """Force (..., 2) in element axes (t, n) for element velocity v (..., 2) in those axes."""
-        return _stack_force(self, v, length)
-
-    def force_and_jacobian(self, v: np.ndarray, length: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Force (..., 2) and d force / d v (..., 2, 2)."""
-        return _stack_force_and_jacobian(self, v, length)
-
 
 @dataclass(frozen=True)
-class CoulombFriction:
+class CoulombFriction(_ElementForceLaw):
     """Regularised anisotropic dry friction (see module doc for the formula)."""
 
     mu_t: float = 1.0
@@ -116,34 +136,8 @@ class CoulombFriction:
         q = at * an
         return ft, fn, kt * (at * at) - kt, kt * q, kn * q, kn * (an * an) - kn
 
-    def force(self, v: np.ndarray, length: np.ndarray) -> np.ndarray:
-        """Force (..., 2) in element axes (t, n) for element velocity v (..., 2) in those axes."""
-        return _stack_force(self, v, length)
-
-    def force_and_jacobian(self, v: np.ndarray, length: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Force (..., 2) and d force / d v (..., 2, 2)."""
-        return _stack_force_and_jacobian(self, v, length)
-
 
 GroundModel = ViscousDrag | CoulombFriction
-
-
-def _stack_force(ground: GroundModel, v: np.ndarray, length: np.ndarray) -> np.ndarray:
-    v = np.asarray(v, dtype=float)
-    if v.ndim == 0 or v.shape[-1] != 2:
-        raise GroundModelError(f"element velocity must be (..., 2) = (v_t, v_n), got shape {v.shape}")
-    ft, fn = ground.force_components(v[..., 0], v[..., 1], np.asarray(length, dtype=float), jacobian=False)
-    return np.stack([ft, fn], axis=-1)
-
-
-def _stack_force_and_jacobian(ground: GroundModel, v: np.ndarray, length: np.ndarray
-                              ) -> tuple[np.ndarray, np.ndarray]:
-    v = np.asarray(v, dtype=float)
-    if v.ndim == 0 or v.shape[-1] != 2:
-        raise GroundModelError(f"element velocity must be (..., 2) = (v_t, v_n), got shape {v.shape}")
-    ft, fn, a, b, c, d = ground.force_components(v[..., 0], v[..., 1], np.asarray(length, dtype=float))
-    jac = np.stack([np.stack([a, b], axis=-1), np.stack([c, d], axis=-1)], axis=-2)
-    return np.stack([ft, fn], axis=-1), jac
 GROUND_NAMES = ("viscous", "coulomb")
 
 
