@@ -8,6 +8,7 @@ the commands against the gait definition computed independently from gaitpaths a
 from __future__ import annotations
 
 import math
+import os
 import signal
 import subprocess
 import time
@@ -113,6 +114,7 @@ def gait_generator(params: str, *extra: str) -> list[str]:
 
 
 def test_a_run_from_a_params_file_commands_exactly_the_gait(ros, tmp_path):
+    """Also freezes the node (SIGSTOP) for 0.3 s mid-run: the commands after it still follow the clock."""
     T, R, cycles, scale, rate = 1.0, 0.5, 2, 0.8, 50.0
     amp, phi, theta = 0.7, PI / 4, PI / 8  # ellipse_phi45_theta22p5 of config/gaits/paper.yaml
     params = {"gait": "ellipse_phi45_theta22p5", "gait_file": "paper.yaml", "period_s": T, "cycles": cycles,
@@ -125,6 +127,12 @@ def test_a_run_from_a_params_file_commands_exactly_the_gait(ros, tmp_path):
         assert all(np.all(np.asarray(m.position) == 0) for m in ros.commands)  # idle: straight pose
         reply = ros.call("gait_generator/start")
         assert reply.success and "2 cycles of 1 s" in reply.message
+        # freeze the node for 0.3 s mid-run: its late callbacks must skip ahead, not stretch the gait
+        t_freeze = time.monotonic() + 1.2
+        ros.spin_until(lambda: time.monotonic() > t_freeze, 2.0)
+        os.kill(proc.pid, signal.SIGSTOP)
+        time.sleep(0.3)
+        os.kill(proc.pid, signal.SIGCONT)
 
         def finished() -> bool:  # idle again after a ramp-out, for 0.3 s of commands
             seq = [ros.state(i) for i in range(len(ros.states))]
@@ -145,6 +153,7 @@ def test_a_run_from_a_params_file_commands_exactly_the_gait(ros, tmp_path):
     # (a loaded 2-core CI machine can delay a callback past a sample, which the node then skips
     # rather than stretch the gait; benchmarks/bench_gaitnode.py measures the rate properly)
     assert len(msgs) >= 0.8 * ((stamps[-1] - stamps[0]) / 20e6 + 1)
+    assert np.max(steps) >= 280_000_000  # the freeze: samples skipped, the grid kept
     # anchor of the run from one gait_state sample while running: t_g = stamp - (cycle + phase) T
     run = [ros.state(i) for i in range(len(ros.states)) if ros.state(i)["state"] == "running"]
     assert run and all(s["gait"] == s["hardware_id"] == "ellipse_phi45_theta22p5" and s["running"] == "true"
