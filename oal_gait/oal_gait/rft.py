@@ -12,8 +12,10 @@ the coefficients, never on their magnitude; reaction forces come out in units of
   f = -l (mu_t v_t, mu_n v_n) / sqrt(v_t^2 + v_n^2 + eps^2).
   The regularisation eps (m/s) replaces the discontinuous unit vector v/|v| by
   v/sqrt(|v|^2 + eps^2): smooth, odd in v, within eps/|v| of the true Coulomb force for
-  moving elements; the default 1e-4 m/s is 1e-3 of a typical element speed (~0.1 m/s)
-  at unit shape rate (1 rad/s).
+  moving elements; the default 1e-4 m/s is about 1/600 of the median element speed of the
+  default robot at unit shape rate (0.06 m/s per rad/s over random shapes; 5th percentile
+  0.006 m/s). Because dry friction is rate independent, the connection depends on eps only
+  through eps / (shape rate): A is computed at |w_dot| = 1 rad/s.
 
 Defaults are the paper's hard ground: isotropic dry friction, mu_t = mu_n = 1. Isotropic
 because the paper's ground is flat hard ground with no preferred direction (no scales or
