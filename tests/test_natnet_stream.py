@@ -213,3 +213,15 @@ def test_garbage_between_frames_is_counted_and_dropped():
     numbers = [rf.frame.frame_number for rf in got]
     assert numbers == [s.frame_number for s in server.log if s.sent and s.frame_number >= numbers[0]]
     compare(server, got)
+
+
+def test_multicast_server_restart_is_followed():
+    if not MULTICAST_OK:
+        pytest.fail(f"multicast on loopback does not work on this machine: {MULTICAST_WHY}")
+    faults = Faults(restart_at=80, restart_pause_s=0.2, restart_frame_number=5)
+    cfg = ServerConfig(rate_hz=240, frames=200, multicast=True, data_port=free_udp_port(), faults=faults)
+    server, client, got = stream(cfg)
+    assert client.stats.restarts == 1 and client.stats.handshakes >= 2
+    first_after = next(rf for rf in got if rf.restarted)
+    assert first_after.frame.frame_number == 5  # multicast keeps flowing: no frame lost to the restart
+    compare(server, got)
