@@ -236,6 +236,8 @@ class NatNetServer:
         self.source = source
         self.wall_ns = wall_ns
         self.log: list[SentFrame] = []
+        self.frames_generated = 0
+        self.frames_sent = 0  # generated and not dropped by a fault
         self.clients: dict[tuple[str, int], float] = {}
         self.commands_received: dict[int, int] = {}
         self._lock = threading.Lock()
@@ -429,9 +431,11 @@ class NatNetServer:
         # the transmit time stamped in the frame (encoding then counts as transit delay).
         tx, wall = self.ticks(), self.wall_ns()
         mid = tx - int(cfg.exposure_latency_s * cfg.clock_frequency)
+        self.frames_generated += 1
         if not drop:
             frame = self._frame(number, pos, valid, order, mid, tx, t)
             self._send(nn.encode_frame(frame, self.version), clients)
+            self.frames_sent += 1
         if cfg.keep_log:
             self.log.append(SentFrame(index, number, not drop, pos, valid, order, mid, tx, wall, epoch))
 

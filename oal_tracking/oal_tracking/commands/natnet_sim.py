@@ -123,8 +123,8 @@ def run(args: argparse.Namespace) -> int:
             time.sleep(0.05)
     finally:
         server.stop()
-    sent = sum(1 for s in server.log if s.sent)
-    summary = {"frames_generated": len(server.log), "frames_sent": sent, "clients": len(server.clients),
+    summary = {"frames_generated": server.frames_generated, "frames_sent": server.frames_sent,
+               "clients": len(server.clients),
                "commands": {str(k): v for k, v in sorted(server.commands_received.items())}}
     print(json.dumps(summary) if args.json else f"natnet-sim: {summary}", flush=True)
     return 0
