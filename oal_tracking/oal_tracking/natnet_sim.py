@@ -187,7 +187,8 @@ class ServerConfig:
     exposure_latency_s: float = 0.004  # mid-exposure -> transmit
     start_frame_number: int = 1000
     client_timeout_s: float = 10.0
-    keep_log: bool = True
+    keep_log: bool = True  # ground truth per frame in NatNetServer.log (tests, benchmarks)
+    log_limit: int = 200_000  # frames logged at most (about 9 min at 360 FPS), then logging stops
     faults: Faults = field(default_factory=Faults)
     application: str = "Motive"
     app_version: tuple[int, int, int, int] = (3, 1, 0, 0)
@@ -436,7 +437,7 @@ class NatNetServer:
             frame = self._frame(number, pos, valid, order, mid, tx, t)
             self._send(nn.encode_frame(frame, self.version), clients)
             self.frames_sent += 1
-        if cfg.keep_log:
+        if cfg.keep_log and len(self.log) < cfg.log_limit:
             self.log.append(SentFrame(index, number, not drop, pos, valid, order, mid, tx, wall, epoch))
 
     def _send(self, data: bytes, clients: list[tuple[str, int]]) -> None:
