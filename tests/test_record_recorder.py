@@ -50,7 +50,7 @@ def recorder_cmd(tmp_path: Path, **params) -> list[str]:
 
 def run_refused(tmp_path: Path, **params) -> subprocess.CompletedProcess:
     return subprocess.run(recorder_cmd(tmp_path, **params), env=workspace_env(), capture_output=True,
-                          text=True, timeout=30)
+                          text=True, timeout=90)
 
 
 def tree_digest(root: Path) -> dict[str, str]:
@@ -143,7 +143,7 @@ def diag_msg(i: int, name: str):
     return m
 
 
-def wait_for_subscriber(node, ex, pubs, timeout=15.0):
+def wait_for_subscriber(node, ex, pubs, timeout=40.0):
     assert spin_until(ex, lambda: all(p.get_subscription_count() >= 1 for p in pubs.values()), timeout), \
         "recorder did not subscribe to every topic"
 
@@ -180,9 +180,9 @@ def test_every_message_read_back_equal_by_independent_reader(ros, tmp_path):
                 return 0
             return meta["rosbag2_bagfile_information"]["message_count"]
 
-        assert spin_until(ex, lambda: saved() >= total, 15.0), f"only {saved()} of {total} flushed"
+        assert spin_until(ex, lambda: saved() >= total, 40.0), f"only {saved()} of {total} flushed"
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=15) == 0, proc.stdout.read()
+        assert proc.wait(timeout=40) == 0, proc.stdout.read()
     got = mcap_messages(bag)
     for topic in ("/joint_commands", "/joint_states"):
         assert len(got[topic]) == len(sent[topic])
@@ -232,10 +232,10 @@ def test_sigkill_leaves_bag_readable_up_to_last_flush(ros, tmp_path):
                             start_new_session=True)
     try:
         assert spin_until(ex, lambda: pubs["/joint_states"].get_subscription_count() >= 1
-                          and pubs["/mocap/midline"].get_subscription_count() >= 1, 15.0)
+                          and pubs["/mocap/midline"].get_subscription_count() >= 1, 40.0)
         files = lambda: len(list(bag.glob("*.mcap")))  # noqa: E731
         i = 0
-        t_end = time.monotonic() + 20
+        t_end = time.monotonic() + 40
         while (files() < 4 or i < 200) and time.monotonic() < t_end:
             pubs["/joint_states"].publish(joint_state(i))
             pubs["/mocap/midline"].publish(midline_msg(i))

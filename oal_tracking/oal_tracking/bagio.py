@@ -10,7 +10,8 @@ SIGKILL while one file is open would leave nothing readable.
 
 :class:`BagWriter` therefore writes the bag as a split bag of short segments:
 every ``flush_period_s`` it closes the segment being written (a complete MCAP
-file, written by ``rosbags.rosbag2.Writer``), moves it into the bag directory
+file, written by the `rosbags` MCAP storage writer that ``rosbags.rosbag2.Writer``
+uses), moves it into the bag directory
 as ``<bag>_<k>.mcap`` and atomically rewrites ``metadata.yaml`` so that it lists
 every closed segment. The segment being written lives under ``<bag>/.partial/``,
 which no reader looks at. A SIGKILL loses only the messages received since the
@@ -60,6 +61,22 @@ def typestore() -> Any:
     from rosbags.typesys import Stores, get_typestore
 
     return get_typestore(Stores.ROS2_JAZZY)
+
+
+@lru_cache(maxsize=64)
+def _type_info(msgtype: str) -> tuple[Any, str]:
+    """(MessageDefinition, RIHS01 type hash) of a Jazzy message type, as ros2 bag stores them."""
+    from rosbags.interfaces import MessageDefinition, MessageDefinitionFormat
+
+    store = typestore()
+    text, _ = store.generate_msgdef(msgtype, ros_version=2)
+    return MessageDefinition(MessageDefinitionFormat.MSG, text), store.hash_rihs01(msgtype)
+
+
+def _dump(data: Any) -> str:
+    """YAML text, with libyaml's emitter when PyYAML has it (10x faster than pure Python)."""
+    dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
+    return yaml.dump(data, Dumper=dumper, sort_keys=False, default_flow_style=False)
 
 
 def topic_key(name: str) -> str:
@@ -194,6 +211,13 @@ class BagWriter:
         self.custom_data = dict(custom_data or {})
         self._clock = clock
         self._segments: list[_Segment] = []
+        # running totals and pre-rendered YAML of the closed segments, so that a flush costs
+        # the same after an hour of recording as after a second
+        self._totals: dict[str, int] = dict.fromkeys(self.topics, 0)
+        self._start_ns = 2**63 - 1
+        self._end_ns = 0
+        self._paths_yaml: list[str] = []
+        self._files_yaml: list[str] = []
         self._open: _OpenSegment | None = None
         self._last_flush = clock()
         self._closed = False
@@ -221,12 +245,12 @@ class BagWriter:
 
     @property
     def message_count(self) -> int:
-        closed = sum(s.message_count for s in self._segments)
+        closed = sum(self._totals.values())
         return closed + (sum(self._open.counts.values()) if self._open else 0)
 
     def topic_counts(self) -> dict[str, int]:
         """Messages per topic in the closed (saved) segments."""
-        return {t: sum(s.counts.get(t, 0) for s in self._segments) for t in self.topics}
+        return dict(self._totals)
 
     @property
     def segment_count(self) -> int:
@@ -234,30 +258,47 @@ class BagWriter:
 
     # -- writing ---------------------------------------------------------
     def _new_segment(self) -> _OpenSegment:
-        from rosbags.rosbag2 import StoragePlugin, Writer
+        # rosbags' MCAP storage writer, driven directly: rosbags.rosbag2.Writer would do the
+        # same plus three YAML dumps (ruamel) per segment, most of the cost of a flush.
+        from rosbags.interfaces import Connection, ConnectionExtRosbag2
+        from rosbags.rosbag2.enums import CompressionMode
+        from rosbags.rosbag2.storage_mcap import McapWriter
 
         name = f"{self.name}_{len(self._segments)}"
-        writer = Writer(self.path / PARTIAL_DIR / name, version=9, storage_plugin=StoragePlugin.MCAP)
-        writer.open()
-        store = typestore()
-        conns = {t: writer.add_connection(t, mt, typestore=store) for t, mt in self.topics.items()}
-        return _OpenSegment(name=name, writer=writer, connections=conns,
-                            counts=dict.fromkeys(self.topics, 0))
+        stage = self.path / PARTIAL_DIR / name
+        stage.mkdir()
+        writer = McapWriter(stage, CompressionMode.NONE)  # writes <stage>/<name>.mcap
+        conns: dict[str, Any] = {}
+        added: set[str] = set()
+        for i, (topic, msgtype) in enumerate(self.topics.items()):
+            msgdef, digest = _type_info(msgtype)
+            conn = Connection(id=i + 1, topic=topic, msgtype=msgtype, msgdef=msgdef, digest=digest,
+                              msgcount=0, ext=ConnectionExtRosbag2(serialization_format="cdr",
+                                                                   offered_qos_profiles=[]), owner=None)
+            if msgtype not in added:
+                writer.add_msgtype(conn)
+                added.add(msgtype)
+            writer.add_connection(conn, "[]")
+            conns[topic] = conn
+        return _OpenSegment(name=name, writer=writer, connections=conns, counts=dict.fromkeys(self.topics, 0))
 
     def write(self, topic: str, timestamp_ns: int, data: bytes | memoryview) -> None:
         """Append one CDR-serialized message received at ``timestamp_ns`` (ns since epoch)."""
         if not self._opened or self._closed:
             raise BagError(f"{self.path}: bag is not open for writing")
-        key = topic_key(topic)
+        key = topic if topic in self.topics else topic_key(topic)
         if key not in self.topics:
             raise BagError(f"{self.path}: topic {key!r} was not declared (declared: {sorted(self.topics)})")
         seg = self._open
         if seg is None:
             seg = self._open = self._new_segment()
-        seg.writer.write(seg.connections[key], int(timestamp_ns), data)
+        ts = int(timestamp_ns)
+        seg.writer.write(seg.connections[key], ts, data)
         seg.counts[key] += 1
-        seg.start_ns = min(seg.start_ns, int(timestamp_ns))
-        seg.end_ns = max(seg.end_ns, int(timestamp_ns))
+        if ts < seg.start_ns:
+            seg.start_ns = ts
+        if ts > seg.end_ns:
+            seg.end_ns = ts
 
     def poll(self) -> bool:
         """Flush if the flush period has passed; True when a segment was closed."""
@@ -275,14 +316,15 @@ class BagWriter:
         seg, self._open = self._open, None
         if seg is None:
             return False
-        seg.writer.close()
+        seg_meta = self._metadata([_Segment(seg.name, seg.start_ns, seg.end_ns, dict(seg.counts))])
+        seg.writer.close(9, _dump(seg_meta["rosbag2_bagfile_information"]).strip())
         staged_dir = self.path / PARTIAL_DIR / seg.name
         final = self.path / f"{seg.name}.mcap"
         staged = staged_dir / f"{seg.name}.mcap"
         _fsync(staged)
         staged.replace(final)
         shutil.rmtree(staged_dir)
-        self._segments.append(_Segment(seg.name, seg.start_ns, seg.end_ns, dict(seg.counts)))
+        self._add_closed(_Segment(seg.name, seg.start_ns, seg.end_ns, dict(seg.counts)))
         self._write_metadata()
         free = shutil.disk_usage(self.path).free
         if free < self.min_free_bytes:
@@ -304,10 +346,11 @@ class BagWriter:
     # -- metadata --------------------------------------------------------
     def metadata(self) -> dict[str, Any]:
         """The rosbag2 v9 ``metadata.yaml`` mapping for the closed segments."""
-        segs = self._segments
+        return self._metadata(self._segments)
+
+    def _metadata(self, segs: list[_Segment]) -> dict[str, Any]:
         start = min((s.start_ns for s in segs), default=0)
         end = max((s.end_ns for s in segs), default=0)
-        store = typestore()
         return {
             "rosbag2_bagfile_information": {
                 "version": 9,
@@ -323,7 +366,7 @@ class BagWriter:
                             "type": msgtype,
                             "serialization_format": "cdr",
                             "offered_qos_profiles": [],
-                            "type_description_hash": store.hash_rihs01(msgtype),
+                            "type_description_hash": _type_info(msgtype)[1],
                         },
                         "message_count": sum(s.counts.get(topic, 0) for s in segs),
                     }
@@ -345,8 +388,35 @@ class BagWriter:
             }
         }
 
+    def _add_closed(self, seg: _Segment) -> None:
+        self._segments.append(seg)
+        for t, n in seg.counts.items():
+            self._totals[t] = self._totals.get(t, 0) + n
+        self._start_ns = min(self._start_ns, seg.start_ns)
+        self._end_ns = max(self._end_ns, seg.end_ns)
+        entry = self._metadata([seg])["rosbag2_bagfile_information"]
+        self._paths_yaml.append(_indent(_dump(entry["relative_file_paths"]), 2))
+        self._files_yaml.append(_indent(_dump(entry["files"]), 2))
+
     def _write_metadata(self) -> None:
-        _write_atomic(self.path / METADATA, yaml.safe_dump(self.metadata(), sort_keys=False))
+        """metadata.yaml of all closed segments: the scalars dumped, the lists from the cache."""
+        info = self._metadata([])["rosbag2_bagfile_information"]
+        if self._segments:
+            info["duration"] = {"nanoseconds": max(0, self._end_ns - self._start_ns)}
+            info["starting_time"] = {"nanoseconds_since_epoch": self._start_ns}
+            info["message_count"] = sum(self._totals.values())
+            for entry in info["topics_with_message_count"]:
+                entry["message_count"] = self._totals[entry["topic_metadata"]["name"]]
+        del info["relative_file_paths"], info["files"]
+        parts = ["rosbag2_bagfile_information:\n", _indent(_dump(info), 2)]
+        parts += ["  relative_file_paths:", " []\n" if not self._segments else "\n", *self._paths_yaml]
+        parts += ["  files:", " []\n" if not self._segments else "\n", *self._files_yaml]
+        _write_atomic(self.path / METADATA, "".join(parts))
+
+
+def _indent(text: str, n: int) -> str:
+    pad = " " * n
+    return "".join(pad + line if line.strip() else line for line in text.splitlines(keepends=True))
 
 
 # ---------------------------------------------------------------------------
