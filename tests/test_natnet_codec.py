@@ -208,3 +208,14 @@ def test_names_are_bounded_and_utf8():
     bad[12] = 0xFF  # first name byte: invalid UTF-8
     with pytest.raises(nn.MalformedPacket, match="UTF-8"):
         nn.decode_frame(bytes(bad), v)
+
+
+def test_decoded_arrays_are_read_only_and_independent_of_mutable_buffers():
+    v = nn.Version(4, 1)
+    data = bytearray(nn.encode_frame(_full_frame("4.1"), v))
+    f = nn.decode_frame_payload(memoryview(data)[4:], v)
+    before = f.labeled_markers.positions.copy()
+    data[4:] = bytes(len(data) - 4)  # the caller reuses its buffer
+    np.testing.assert_array_equal(f.labeled_markers.positions, before)
+    with pytest.raises(ValueError):
+        f.marker_sets[0].positions[0, 0] = 1.0

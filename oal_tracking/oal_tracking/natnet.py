@@ -194,8 +194,8 @@ class LabeledMarkers:
 
     @classmethod
     def from_records(cls, rec: np.ndarray) -> LabeledMarkers:
-        return cls(rec["id"].astype(np.int32), rec["pos"].astype(np.float32), rec["size"].astype(np.float32),
-                   rec["params"].astype(np.int16), rec["residual"].astype(np.float32))
+        """Field views on a LABELED_DTYPE record array (no copies)."""
+        return cls(rec["id"], rec["pos"], rec["size"], rec["params"], rec["residual"])
 
     def to_records(self) -> np.ndarray:
         rec = np.zeros(len(self.ids), dtype=LABELED_DTYPE)
@@ -427,9 +427,10 @@ class _Reader:
         return text
 
     def array(self, dtype: np.dtype, n: int, item: str) -> np.ndarray:
+        """A read-only view on the (immutable) packet bytes."""
         nbytes = dtype.itemsize * n
         self.need(nbytes, item)
-        out = np.frombuffer(self.buf, dtype=dtype, count=n, offset=self.pos).copy()
+        out = np.frombuffer(self.buf, dtype=dtype, count=n, offset=self.pos)
         self.pos += nbytes
         return out
 
@@ -473,8 +474,7 @@ class _Block:
 
 def _read_rigid_bodies(r: _Reader, n: int) -> tuple[RigidBody, ...]:
     rec = r.array(_RB_DTYPE, n, "rigid bodies")
-    return tuple(RigidBody(int(x["id"]), x["pos"].copy(), x["quat"].copy(), float(x["err"]), int(x["params"]))
-                 for x in rec)
+    return tuple(RigidBody(int(x["id"]), x["pos"], x["quat"], float(x["err"]), int(x["params"])) for x in rec)
 
 
 def _read_analog(r: _Reader, version: Version, item: str) -> tuple[AnalogDevice, ...]:
@@ -494,7 +494,13 @@ def _read_analog(r: _Reader, version: Version, item: str) -> tuple[AnalogDevice,
 
 
 def decode_frame_payload(payload: memoryview | bytes, version: Version) -> Frame:
-    """Decode a FRAMEOFDATA payload laid out for ``version`` (see module docstring)."""
+    """Decode a FRAMEOFDATA payload laid out for ``version`` (see module docstring).
+
+    The frame's arrays are read-only views on the packet bytes (copied once here if the
+    payload does not live in an immutable ``bytes`` object).
+    """
+    if not (isinstance(payload, bytes) or (isinstance(payload, memoryview) and isinstance(payload.obj, bytes))):
+        payload = bytes(payload)
     r = _Reader(payload, f"FRAMEOFDATA ({version})")
     frame_number = r.i32("frame number")
     if frame_number < 0:
