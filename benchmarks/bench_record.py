@@ -202,12 +202,14 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=30.0)
     ap.add_argument("--stress-seconds", type=float, default=10.0)
     ap.add_argument("--stress-scale", type=float, default=8.0)
+    ap.add_argument("--keep", metavar="DIR", help="write the bags into DIR (new) and keep them")
     a = ap.parse_args()
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     os.environ.setdefault("ROS_DOMAIN_ID", str(100 + os.getpid() % 100))
     nominal = sum(RATES.values())
     with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp)
+        out = Path(a.keep) if a.keep else Path(tmp)
+        out.mkdir(parents=True, exist_ok=True)
         runs = [("lab rates", 1.0, a.seconds, "trial30"),
                 (f"{a.stress_scale:g}x lab rates", a.stress_scale, a.stress_seconds, "stress")]
         print(f"{'run':<16} {'target msg/s':>12} {'sent msg/s':>11} {'recorded':>9} {'dropped':>8} "

@@ -221,32 +221,39 @@ def speed_bl_per_s(displacements_bl: np.ndarray, cycles: Sequence[Cycle]) -> flo
 
 
 # ----------------------------------------------------------------------------- body curve
+def _curve_weights(sv: np.ndarray, sq: np.ndarray) -> np.ndarray:
+    """(Q, V) weights: the polyline through points at arc lengths ``sv``, read at ``sq``.
+
+    Linear between neighbours, extended linearly beyond the end points.
+    """
+    j = np.clip(np.searchsorted(sv, sq, side="right") - 1, 0, sv.size - 2)
+    u = (sq - sv[j]) / (sv[j + 1] - sv[j])
+    w = np.zeros((sq.size, sv.size))
+    w[np.arange(sq.size), j] = 1.0 - u
+    w[np.arange(sq.size), j + 1] = u
+    return w
+
+
 def body_curve(ml: MidlineSeries, body_length_m: float, s_query: np.ndarray) -> np.ndarray:
     """Points of the body curve at arc lengths ``s_query`` for every frame: (F, Q, 2).
 
-    Linear in arc length between markers, extended linearly beyond the end
-    markers; NaN for frames with fewer than two valid markers.
+    Linear in arc length between the valid markers, extended linearly beyond the end
+    markers; NaN for frames with fewer than two valid markers. Frames sharing a
+    pattern of valid markers share one weight matrix (the curve is linear in the
+    marker positions), so this is one matrix product per pattern.
     """
     s = np.asarray(ml.marker_s, dtype=float)
     sq = np.asarray(s_query, dtype=float)
-    f, _m, _ = ml.points.shape
+    f = ml.points.shape[0]
     out = np.full((f, sq.size, 2), np.nan)
     valid = np.all(np.isfinite(ml.points), axis=2)
-    for i in range(f):
-        ok = valid[i]
-        if ok.sum() < 2:
+    patterns, inverse = np.unique(valid, axis=0, return_inverse=True)
+    for k, pat in enumerate(patterns):
+        if pat.sum() < 2:
             continue
-        sv, pv = s[ok], ml.points[i, ok]
-        for d in range(2):
-            col = np.interp(sq, sv, pv[:, d])
-            lo, hi = sq < sv[0], sq > sv[-1]
-            if lo.any():
-                slope = (pv[1, d] - pv[0, d]) / (sv[1] - sv[0])
-                col[lo] = pv[0, d] + slope * (sq[lo] - sv[0])
-            if hi.any():
-                slope = (pv[-1, d] - pv[-2, d]) / (sv[-1] - sv[-2])
-                col[hi] = pv[-1, d] + slope * (sq[hi] - sv[-1])
-            out[i, :, d] = col
+        frames = np.flatnonzero(inverse.reshape(-1) == k)
+        w = _curve_weights(s[pat], sq)  # (Q, V)
+        out[frames] = np.einsum("qv,fvd->fqd", w, ml.points[frames][:, pat])
     return out
 
 

@@ -138,7 +138,7 @@ def read_sidecar(bag_dir: str | Path) -> dict[str, Any] | None:
     if not path.is_file():
         return None
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.load(path.read_text(), Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
     except yaml.YAMLError as exc:
         raise SidecarError(f"{path}: not valid YAML: {exc}") from None
     if not isinstance(data, dict):
