@@ -59,7 +59,7 @@ class Settings:
 
     cycles: int = 3
     period_s: float = 4.0
-    steps_per_cycle: int = 150
+    steps_per_cycle: int = 100
     ground: str = "coulomb"
     jobs: int = 2
 

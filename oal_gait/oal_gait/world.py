@@ -49,8 +49,8 @@ from .rft import CoulombFriction, GroundModel, ViscousDrag, ground_from_name
 from .robot import Robot
 
 #: Newton tolerance of the contact solve, relative to the body's total friction (mu * BL):
-#: forces balance to 1e-8 of the ground's capacity, far below anything the gait changes.
-NEWTON_TOL = 1e-8
+#: forces balance to 1e-9 of the ground's capacity, far below anything the gait changes.
+NEWTON_TOL = 1e-9
 
 
 class WorldError(ValueError):

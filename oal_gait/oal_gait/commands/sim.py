@@ -26,7 +26,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--amplitude-scale", type=float, default=1.0, help="amplitude factor (default 1)")
     p.add_argument("--ground", choices=GROUNDS, default="coulomb", help="ground model (default coulomb)")
     p.add_argument("--drag-ratio", type=float, default=1.0, help="normal/tangential coefficient ratio")
-    p.add_argument("--steps-per-cycle", type=int, default=200, help="simulation steps per cycle (default 200)")
+    p.add_argument("--steps-per-cycle", type=int, default=100,
+                   help="simulation steps per cycle (default 100: 1e-5 BL of the exact free-ground motion)")
     p.add_argument("--mocap-hz", type=float, default=120.0, help="marker output rate (default 120)")
     p.add_argument("--out", required=True, help="output directory (created)")
     p.add_argument("--no-animation", action="store_true", help="skip the GIF (faster)")

@@ -18,7 +18,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--only", choices=IDS, help="run one study only")
     p.add_argument("--cycles", type=int, default=3, help="gait cycles per trial (default 3, as the paper)")
     p.add_argument("--period", type=float, default=4.0, help="gait period in s (default 4)")
-    p.add_argument("--steps-per-cycle", type=int, default=150, help="simulation steps per cycle (default 150)")
+    p.add_argument("--steps-per-cycle", type=int, default=100, help="simulation steps per cycle (default 100)")
     p.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     p.add_argument("--out", default="out/study", help="directory for the plots and study.json (default out/study)")
     p.add_argument("--json", action="store_true", help="print the trend list as JSON")
