@@ -135,6 +135,11 @@ def test_analyze_json_known_answers_and_report(data_dir, tmp_path):
         assert b["displacement_per_cycle_bl"] == pytest.approx(0.2, abs=1e-6)
         np.testing.assert_allclose(b["displacement_each_cycle_bl"], [0.2] * 3, atol=1e-6)
         assert b["speed_bl_per_s"] == pytest.approx(0.2 / T, abs=1e-6)
+        tr = b["trajectory"]  # 10 Hz over the cycles: the centroid slides along +x, heading 0
+        assert tr["t_s"][0] == pytest.approx(1.0) and tr["t_s"][-1] == pytest.approx(7.0)
+        centroid0 = 0.1 - MARKER_S.mean()
+        np.testing.assert_allclose(tr["x_m"], centroid0 + 0.2 * BL / T * (np.array(tr["t_s"]) - 1.0), atol=2e-5)
+        assert set(tr["y_m"]) == {0.0} and set(tr["heading_rad"]) == {0.0}
     # lateral post: touched once the head tip is within THR: x_head >= post_x - sqrt(THR^2 - d^2)
     e = math.sqrt(THR**2 - (THR - 0.01) ** 2)
     v = 0.2 * BL / T

@@ -193,6 +193,19 @@ def gait_parameter_values(gait: str | None, given: dict[str, Any]) -> dict[str, 
     return out
 
 
+def _trajectory(pose: M.PoseSeries, t0: float, t1: float, rate_hz: float = 10.0) -> dict[str, list[float]]:
+    """Centroid and heading over the analysed cycles, resampled at ``rate_hz`` (for plots, tables)."""
+    ok = np.all(np.isfinite(pose.xy), axis=1) & np.isfinite(pose.yaw)
+    tq = np.arange(t0, t1 + 1e-9, 1.0 / rate_hz)
+    if ok.sum() < 2 or tq.size == 0:
+        return {"t_s": [], "x_m": [], "y_m": [], "heading_rad": []}
+    t, xy, yaw = pose.t[ok], pose.xy[ok], np.unwrap(pose.yaw[ok])
+    return {"t_s": [round(float(v), 4) for v in tq],
+            "x_m": [round(float(v), 5) for v in np.interp(tq, t, xy[:, 0])],
+            "y_m": [round(float(v), 5) for v in np.interp(tq, t, xy[:, 1])],
+            "heading_rad": [round(float(v), 5) for v in np.interp(tq, t, yaw)]}
+
+
 def _nan_to_none(x: Any) -> Any:
     if isinstance(x, float) and not math.isfinite(x):
         return None
@@ -242,6 +255,7 @@ def analyze_trial(data: TrialData, robot: Any, arena: Any = None) -> tuple[dict[
         "forward_axis": [float(v) for v in res.forward_axis],
         "net_displacement_bl": float(np.hypot(*(xy[-1] - xy[0])) / bl) if len(xy) > 1 else 0.0,
         "heading_change_rad": float(yaw[-1] - yaw[0]),
+        "trajectory": _trajectory(data.pose, w0, w1),
         "contact_fraction": res.contact_fraction,
         "contact_time_fraction": res.contact_time_fraction,
         "attack_angles_rad": res.attack_angles_rad,
