@@ -29,8 +29,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.interpolate import CubicSpline, make_interp_spline
-from scipy.optimize import linear_sum_assignment
 
 
 class MidlineError(ValueError):
@@ -116,6 +114,8 @@ def _assign(p: np.ndarray, cand: np.ndarray, prev: np.ndarray, slots: np.ndarray
         # mutual matching is the minimum-displacement assignment (the common case).
         idx[slots] = cand[near_c]
         return
+    from scipy.optimize import linear_sum_assignment  # heavy import, needed only on the rare path
+
     big = 1e6
     gated = np.where(cost <= max_jump_m, cost, big)
     rows, cols = linear_sum_assignment(gated)
@@ -284,7 +284,7 @@ def body_length(positions: np.ndarray, s_m: np.ndarray, body_length_m: float,
 class MidlineCurve:
     """Smooth planar curve through the valid markers, parametrised by nominal arc length."""
 
-    spline: Any  # CubicSpline or BSpline: callable, with .derivative()
+    spline: Any  # scipy CubicSpline or BSpline: callable, with .derivative()
     s_min: float
     s_max: float
 
@@ -305,6 +305,8 @@ def fit_curve(positions: np.ndarray, s_m: np.ndarray, valid: np.ndarray | None =
         raise MidlineError(f"s_m must have shape ({p.shape[0]},), got {s.shape}")
     if ok.sum() < 2:
         raise MidlineError(f"a curve needs at least 2 valid markers, got {int(ok.sum())}")
+    from scipy.interpolate import CubicSpline, make_interp_spline
+
     xs, ys = s[ok], p[ok, :2]
     spline: Any
     if xs.size >= 4:
