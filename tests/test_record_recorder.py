@@ -296,11 +296,37 @@ def test_refuses_when_disk_lacks_free_space(tmp_path):
     assert not (out / "t1").exists()
 
 
+def test_sigterm_closes_bag_and_sidecar(tmp_path):
+    out = tmp_path / "data"
+    bag = out / "t_term"
+    proc = subprocess.Popen(recorder_cmd(tmp_path, output_dir=str(out), trial_name="t_term", flush_period_s=0.2),
+                            env=workspace_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        deadline = time.monotonic() + 40
+        while not (bag / "trial.yaml").exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        time.sleep(1.0)  # it records its own diagnostics meanwhile
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=40) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    log = proc.stdout.read()
+    assert "Traceback" not in log and "closed " in log
+    side = yaml.safe_load((bag / "trial.yaml").read_text())
+    assert side["end_time_ns"] > side["start_time_ns"] and side["recorder_error"] is None
+    contents = read_bag(bag)
+    assert not contents.unfinished_segment and not (bag / ".partial").exists()
+    assert contents.counts["/diagnostics"] == side["message_counts"]["/diagnostics"] >= 1
+
+
 @pytest.mark.parametrize(("params", "needle"), [
     ({"flush_period_s": -1.0}, "flush_period_s"),
     ({"topics": ["no_such_topic"]}, "type unknown"),
     ({"output_dir": ""}, "output_dir: required"),
-    ({"trial_info": "[1, 2]"}, "trial_info: expected a mapping"),
+    ({"trial_info": "[1, 2]"}, "parameter trial_info: expected a mapping"),
+    ({"topics": ["x:std_msgs/msg/NoSuchType"]}, "not a ROS 2 Jazzy type"),
 ])
 def test_rejects_bad_parameters(tmp_path, params, needle):
     base = {"output_dir": str(tmp_path / "data"), "trial_name": "t_bad"}

@@ -130,9 +130,18 @@ class RecorderNode(Node):
             raise fail(f"parameter min_free_mb: {min_free} must be >= 0")
         try:
             topics = resolve_topics(list(self._param("topics")))
+        except ValueError as exc:
+            raise fail(f"parameter topics: {exc}") from None
+        for topic, msgtype in topics.items():
+            try:
+                _msg_class(msgtype)
+            except (ImportError, AttributeError, ValueError) as exc:
+                raise fail(f"parameter topics: {topic}: message type {msgtype} is not available "
+                           f"to rclpy here ({exc})") from None
+        try:
             info = parse_trial_info(str(self._param("trial_info")))
         except ValueError as exc:
-            raise fail(f"parameter {'topics' if 'topic' in str(exc) else 'trial_info'}: {exc}") from None
+            raise fail(f"parameter {exc}") from None
         try:
             from pathlib import Path
 
