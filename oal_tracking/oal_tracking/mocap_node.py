@@ -235,7 +235,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         node_cls = _node_class()
         import rclpy
-        from rclpy.executors import ExternalShutdownException
+        from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
         from .bridge import BridgeConfigError
         from .natnet_client import NatNetClientError
@@ -248,8 +248,12 @@ def main(argv: list[str] | None = None) -> int:
     code = 0
     try:
         rclpy.init(args=argv if argv is not None else sys.argv)
+        # The executor exists before the (slow) node: a signal while the node is being built
+        # then ends executor.spin() with ExternalShutdownException, cleanly.
+        executor = SingleThreadedExecutor()
         node = node_cls()
-        rclpy.spin(node)
+        executor.add_node(node)
+        executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (BridgeConfigError, NatNetClientError, ValueError, rclpy.exceptions.ParameterException) as exc:
