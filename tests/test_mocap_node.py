@@ -180,3 +180,14 @@ def test_bad_parameter_is_refused_with_a_reason(tmp_path):
                          env=workspace_env(), capture_output=True, text=True, timeout=30)
     assert out.returncode == 2
     assert "order must be head_to_tail or tail_to_head" in out.stderr + out.stdout
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_while_starting_exits_cleanly(sig):
+    exe = installed_executable("oal_tracking", "mocap_bridge")
+    with running([str(exe), "--ros-args", "-p", "command_port:=9"], env=workspace_env()) as proc:
+        time.sleep(1.0)  # somewhere in the imports, the node construction or the first spin
+        proc.send_signal(sig)
+        out, _ = proc.communicate(timeout=15)
+    assert proc.returncode == 0, out
+    assert "Traceback" not in out, out
