@@ -189,3 +189,16 @@ def test_trial_metrics_on_a_constructed_record() -> None:
     assert rec.contact_time_fraction() == pytest.approx(4 / 7)
     assert np.allclose(rec.attack_angles(), np.deg2rad(30.0))
     assert rec.displacement_per_cycle()[0, 0] == pytest.approx(0.1)
+
+
+def test_jammed_body_yields_and_stays_out_of_the_walls() -> None:
+    """The full-amplitude wave does not fit between the 0.3 BL walls: the servos yield."""
+    ev = find_gait("travelling_wave").evaluator()
+    world = World(ROBOT, load_arena("parallel_walls", ROBOT), "coulomb")
+    rec = simulate_gait(world, ShapeDrive(ev, 2.0, amplitude_scale=1.3, ramp_s=0.5), cycles=1, steps_per_cycle=80)
+    s = rec.summary(BL)
+    assert s["solver_steps"]["yield"] > 0 and s["max_servo_yield_rad"] > 0.05
+    assert rec.min_gap.min() >= -world.penetration_tol - 1e-6  # every state is out of the walls
+    # the midline never leaves the channel (a teleport through a wall would)
+    assert np.all(np.abs(rec.links[..., 1]) < 0.15 * BL - 0.5 * ROBOT.width_m + 1e-3)
+    assert np.all(rec.ground_power <= 0)

@@ -132,6 +132,12 @@ def _table(sweep: dict[float, list[dict[str, Any]]], key: str) -> dict[str, dict
     return {f"{x:g}": _stats([r[key] for r in rows if "error" not in r]) for x, rows in sweep.items()}
 
 
+def _jams(sweep: dict[float, list[dict[str, Any]]]) -> dict[str, Any]:
+    """How much the servo-yield model was used (world.py module doc), per swept value."""
+    return {"max_servo_yield_rad": _table(sweep, "max_servo_yield_rad"),
+            "yield_shift_bl": _table(sweep, "yield_shift_bl")}
+
+
 def _failures(sweep: dict[float, list[dict[str, Any]]]) -> list[dict[str, Any]]:
     return [r for rows in sweep.values() for r in rows if "error" in r]
 
@@ -154,7 +160,8 @@ def study_walls(repeats: int, settings: Settings) -> tuple[list[dict[str, Any]],
         "ours": f"displacement per cycle (BL) {_fmt(tab)}; largest backward at f_s = {peak:g}; "
                 f"{'all' if backward else 'not all'} backward",
         "holds": bool(backward and abs(peak - 0.5) < 1e-9),
-        "numbers": {"displacement_per_cycle_bl": tab, "failed_trials": _failures(sw)},
+        "numbers": {"displacement_per_cycle_bl": tab, "failed_trials": _failures(sw),
+                    "jams": _jams(sw)},
     }
     return [entry], {"walls_fs": (sw, "f_s", "mean_displacement_per_cycle_bl")}
 
@@ -169,7 +176,8 @@ def study_sparse_phi(repeats: int, settings: Settings, with_contact: bool = True
         "paper": "phi = pi/4 (elliptical gait) best, above standing (0) and travelling (pi/2) waves",
         "ours": f"displacement per cycle (BL) by phi (deg) {_fmt(tab)}; best phi = {best:g} deg",
         "holds": bool(abs(best - 45.0) < 1e-9),
-        "numbers": {"displacement_per_cycle_bl": tab, "failed_trials": _failures(sw)},
+        "numbers": {"displacement_per_cycle_bl": tab, "failed_trials": _failures(sw),
+                    "jams": _jams(sw)},
     }]
     plots = {"sparse_phi": (sw, "phi (deg)", "mean_displacement_per_cycle_bl")}
     if with_contact:
@@ -199,7 +207,8 @@ def study_sparse_theta(repeats: int, settings: Settings) -> tuple[list[dict[str,
         "paper": "theta = pi/4 best (the text also says pi/2 once; the figure and conclusion say pi/4)",
         "ours": f"displacement per cycle (BL) by theta (deg) {_fmt(tab)}; best theta = {best:g} deg",
         "holds": bool(abs(best - 45.0) < 1e-9),
-        "numbers": {"displacement_per_cycle_bl": tab, "failed_trials": _failures(sw)},
+        "numbers": {"displacement_per_cycle_bl": tab, "failed_trials": _failures(sw),
+                    "jams": _jams(sw)},
     }
     return [entry], {"sparse_theta": (sw, "theta (deg)", "mean_displacement_per_cycle_bl")}
 
@@ -213,7 +222,8 @@ def study_dense(repeats: int, settings: Settings) -> tuple[list[dict[str, Any]],
         "paper": "travelling wave (phi = pi/2) best",
         "ours": f"displacement per cycle (BL) by phi (deg) {_fmt(tab)}; best phi = {best:g} deg",
         "holds": bool(abs(best - 90.0) < 1e-9),
-        "numbers": {"displacement_per_cycle_bl": tab, "failed_trials": _failures(sw)},
+        "numbers": {"displacement_per_cycle_bl": tab, "failed_trials": _failures(sw),
+                    "jams": _jams(sw)},
     }
     return [entry], {"dense_phi": (sw, "phi (deg)", "mean_displacement_per_cycle_bl")}
 

@@ -24,8 +24,18 @@ Contacts are stiff springs of compliance ``compliance_m`` (metres per unit force
 2e-4: a contact carrying the whole body's friction, about one unit force per metre of body
 times mu, sits 0.1 mm deep), see :mod:`oal_gait.lcp`: rigid contacts have no solution when
 the commanded shape cannot fit between the obstacles (jamming, frequent among dense
-posts); there the contact force grows and the penetration stays c * force. Forces are in
-the ground model's units ("coefficient x metres of body", rft.py).
+posts and between the 0.3 BL walls); there the contact force grows and the penetration
+stays c * force. Forces are in the ground model's units ("coefficient x metres of body",
+rft.py).
+
+Jams (servo yield): a prescribed rigid shape that cannot fit has no quasi-static solution,
+so at the end of a step any penetration deeper than ``penetration_tol_m`` is removed by
+the smallest joint-angle (and, 100x costlier per rad / per BL, pose) correction; the joint
+part is kept as an offset of the actual from the commanded angles (the servos deflected
+by the obstacles, as a torque-limited position servo does) and relaxes back with time
+constant ``relax_s``. This is a model, not the paper's: the pose part moves the body
+without ground friction, so trials report the total such shift (``yield_shift_bl``) and the
+largest joint deflection (``max_servo_yield_rad``).
 
 Units and frames: SI, radians; world x forward, y left; the body frame is ``frame``
 (default "com-mean": the length-weighted centroid with the mean link heading, the
@@ -159,6 +169,7 @@ class WorldState:
     r: np.ndarray
     xi: np.ndarray = field(default_factory=lambda: np.zeros(3))
     r_offset: np.ndarray = field(default_factory=lambda: np.zeros(0))  # servo yield (actual - commanded)
+    yield_shift_m: float = 0.0  # total distance the servo-yield projections moved the body frame
     warm: dict[tuple[int, int, int], bool] = field(default_factory=dict)  # active contacts by key
 
 
@@ -345,6 +356,7 @@ class World:
 
             sol = solve_contacts(fn, a.T, cs.gap, np.zeros(3 + nj))
             self.state.pose = compose(self.state.pose, se2_exp(sol.xi[:3], 1.0))
+            self.state.yield_shift_m += float(np.hypot(sol.xi[0], sol.xi[1]))
             self.state.r_offset = self.state.r_offset + sol.xi[3:]
             r = r + sol.xi[3:]
             yielded = True
@@ -509,6 +521,8 @@ class TrialRecord:
     ramp_s: float
     frame: str
     solver_counts: dict[str, int]
+    r_offset: np.ndarray | None = None  # (n+1, J) servo-yield offsets (actual - commanded joint angles)
+    yield_shift_m: float = 0.0  # total body-frame displacement made by servo-yield projections
 
     def cycle_start_index(self, k: int) -> int:
         """Index of the state at the start of cycle k (t = k T)."""
@@ -605,6 +619,9 @@ class TrialRecord:
             "max_contact_force": float(forces.max()) if forces.size else 0.0,
             "min_clearance_m": float(finite.min()) if finite.size else None,
             "max_ground_power": float(self.ground_power.max()) if self.ground_power.size else 0.0,
+            # jams: how far the servo-yield model bent the joints and moved the body (module doc)
+            "max_servo_yield_rad": float(np.abs(self.r_offset).max()) if self.r_offset is not None else 0.0,
+            "yield_shift_bl": self.yield_shift_m / body_length,
             "solver_steps": dict(self.solver_counts),
         }
 
@@ -636,6 +653,7 @@ def simulate_gait(world: World, drive: ShapeDrive, cycles: int, steps_per_cycle:
     counts: dict[str, int] = {}
     offsets = np.zeros((n + 1, world.chain.n_joints))
     offsets[0] = world.state.r_offset
+    shift_start = world.state.yield_shift_m
     yielded = 0
     for k in range(n):
         # the step's contact geometry is the start state's; its velocity the midpoint's
@@ -659,6 +677,7 @@ def simulate_gait(world: World, drive: ShapeDrive, cycles: int, steps_per_cycle:
     moff = np.stack([np.interp(mt, times, offsets[:, j]) for j in range(offsets.shape[1])], axis=-1)
     markers = world.markers_at(drive.angles(mt) + moff, mpose)
     counts["yield"] = yielded
-    return TrialRecord(t=times, pose=poses, r=r_nodes + offsets, links=links, xi=xis, ground_power=power, min_gap=gaps,
+    shift0 = world.state.yield_shift_m
+    return TrialRecord(r_offset=offsets, yield_shift_m=shift0 - shift_start, t=times, pose=poses, r=r_nodes + offsets, links=links, xi=xis, ground_power=power, min_gap=gaps,
                        contacts=contacts, marker_t=mt, markers=markers, period_s=period, cycles=cycles,
                        ramp_s=n_ramp * dt, frame=world.frame.name, solver_counts=counts)
