@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -168,3 +169,35 @@ def test_unknown_arena_is_refused_before_anything_runs(tmp_path):
     assert res.returncode == 1
     assert "oal trial: error: arena: no arena 'nope'" in res.stderr and "known arenas:" in res.stderr
     assert not (tmp_path / "bags").exists()
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_interrupted_trial_stops_the_gait_and_closes_the_bag(tmp_path, sig):
+    out = tmp_path / "bags"
+    with running(gait_node_cmd(tmp_path), env=workspace_env()):
+        proc = subprocess.Popen([sys.executable, "-u", "-m", "oal_gait.cli", "trial", "travelling_wave",
+                                 "--output-dir", str(out), "--cycles", "50", "--repeats", "3", "--settle", "0"],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            first = proc.stdout.readline()  # "trial 1/3: ..." once the recorder receives data
+            assert first.startswith("trial 1/3: travelling_wave for 50 cycles"), first
+            time.sleep(2.0)  # the gait is running now (ramp 0.2 s, period 0.6 s)
+            proc.send_signal(sig)
+            sout, err = proc.communicate(timeout=60)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    assert proc.returncode == 130, err
+    assert "trial 1 interrupted" in sout and "is incomplete" in sout and "Traceback" not in err
+    (bag,) = list(out.iterdir())  # the first trial only
+    contents = read_bag(bag, topics=["gait_state"])
+    states = [{kv.key: kv.value for kv in s.values} for _, m in contents.messages["/gait_state"]
+              for s in m.status if s.name == "gait_generator"]
+    assert "running" in [s["state"] for s in states]
+    assert max(int(s["cycle"]) for s in states if s["state"] == "running") < 10  # stopped long before 50
+    assert states[-1]["state"] in ("ramp_out", "idle")  # the runner stopped the gait
+    side = yaml.safe_load((bag / "trial.yaml").read_text())
+    assert side["end_time_ns"] is not None  # the recorder closed the bag
+    assert not (bag / ".partial").exists()

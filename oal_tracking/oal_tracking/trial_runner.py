@@ -224,9 +224,10 @@ def run_trial(plan: TrialPlan, stack: Stack, n: int, ask: Callable[[str], Any] =
     info = {"gait": plan.gait, "gait_parameters": params, "cycles": plan.cycles, "repeat": n,
             "repeats": plan.repeats, "protocol": "oal trial"}
     arena = plan.arena if plan.arena != "none" else None
-    handle = stack.start_recorder(plan.output_dir, name, info, arena)
+    handle = None
     t0 = time.monotonic()
     try:
+        handle = stack.start_recorder(plan.output_dir, name, info, arena)
         gs.reset_run()
         stack.log(f"trial {n}/{plan.repeats}: {plan.gait} for {plan.cycles} cycles -> {name}")
         stack.start_gait()
@@ -243,9 +244,16 @@ def run_trial(plan: TrialPlan, stack: Stack, n: int, ask: Callable[[str], Any] =
         if not stack.wait(lambda: gs.state == IDLE, ramp + 10.0):
             raise TrialError(f"{GAIT_NODE} did not ramp out to idle within {ramp + 10:.0f} s")
         stack.wait(lambda: False, plan.tail_s)
-    except BaseException:
+    except BaseException as exc:
+        if handle is None:  # the recorder did not start (it cleans up after itself): no gait started
+            raise
+        stack.log(f"trial {n} interrupted ({type(exc).__name__}: {exc}): stopping the gait and the recorder; "
+                  f"{name} is incomplete")
         try:
             stack.stop_gait()
+            # keep recording the ramp-out to the straight pose (a second interrupt cuts it short)
+            stack.wait(lambda: gs.state == IDLE, ramp + 2.0)
+            stack.wait(lambda: False, 0.3)
         finally:
             stack.stop_recorder(handle)
         raise

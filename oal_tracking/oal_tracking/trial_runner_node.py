@@ -126,7 +126,11 @@ class RosStack(Node):
                                 stderr=subprocess.STDOUT, text=True, start_new_session=True,
                                 env=dict(os.environ))
         bag = str(Path(output_dir).expanduser() / name)
-        ok = self.wait(lambda: proc.poll() is not None or self._recorder_receiving(bag), 20.0)
+        try:
+            ok = self.wait(lambda: proc.poll() is not None or self._recorder_receiving(bag), 20.0)
+        except BaseException:  # interrupted while waiting: do not leave the recorder behind
+            self.stop_recorder(proc)
+            raise
         if proc.poll() is not None:
             out = proc.stdout.read() if proc.stdout else ""
             raise TrialError(f"recorder for {name} did not start (exit {proc.returncode}): {out.strip()}")
@@ -156,14 +160,26 @@ class RosStack(Node):
 
 
 def run_plan(plan: Any, prompt: Callable[[str], Any] = input, log: Callable[[str], None] = print) -> list[Any]:
-    """Run a TrialPlan over ROS (own rclpy context); returns the TrialOutcomes."""
+    """Run a TrialPlan over ROS (own rclpy context); returns the TrialOutcomes.
+
+    SIGINT and SIGTERM interrupt the trial the same way (KeyboardInterrupt): the runner
+    stops the gait, then the recorder (which closes its bag), then re-raises.
+    """
+    from rclpy.signals import SignalHandlerOptions
+
     from .trial_runner import run_trials
 
+    def interrupt(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
     context = rclpy.Context()
-    rclpy.init(context=context)
+    # rclpy's own handlers would shut the context down, and the gait could not be stopped
+    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
     stack = RosStack(context=context, log=log)
     try:
         return run_trials(plan, stack, prompt)
     finally:
         stack.close()
         rclpy.try_shutdown(context=context)
+        signal.signal(signal.SIGTERM, previous)
