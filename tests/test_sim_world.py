@@ -202,3 +202,47 @@ def test_jammed_body_yields_and_stays_out_of_the_walls() -> None:
     # the midline never leaves the channel (a teleport through a wall would)
     assert np.all(np.abs(rec.links[..., 1]) < 0.15 * BL - 0.5 * ROBOT.width_m + 1e-3)
     assert np.all(rec.ground_power <= 0)
+
+
+def test_kkt_on_real_multi_contact_configurations() -> None:
+    """Complementarity at states of a dense-post trial (several simultaneous contacts), both grounds."""
+    from oal_gait.lcp import complementarity_error, solve_compliant, solve_contacts
+
+    ev = find_gait("travelling_wave").evaluator()
+    drive = ShapeDrive(ev, 2.0, ramp_s=0.5)
+    world = World(ROBOT, load_arena("dense_posts", ROBOT), "coulomb")
+    rec = simulate_gait(world, drive, cycles=1, steps_per_cycle=60, exact_clearance=False)
+    multi = [k for k, c in enumerate(rec.contacts) if c["force"].size >= 2]
+    assert len(multi) > 10
+    dt = float(rec.t[1] - rec.t[0])
+    checked = 0
+    for k in multi[:: max(1, len(multi) // 8)]:
+        r = rec.r[k]
+        rd = drive.rates(np.array(rec.t[k]))
+        for ground in (CoulombFriction(), ViscousDrag(1.0, 2.0)):
+            w = World(ROBOT, world.arena, ground, r0=r, start_pose=tuple(rec.pose[k]), penetration_tol_m=0.01)
+            cs = w.contacts()
+            terms = GroundTerms(w.chain, ground, r, rd, w.frame)
+            g, u = w._contact_terms(cs, r, rd, w.state.pose)
+            b = u + cs.gap / dt
+            eps = w.compliance / dt
+            sol = solve_contacts(terms.wrench, g, b, terms.viscous_guess(), compliance=eps, tol=1e-11)
+            err = complementarity_error(sol.xi, sol.lam, g, b, terms.wrench(sol.xi)[0], compliance=eps)
+            assert err["balance"] < 1e-9 and err["slack"] > -1e-9 and err["force"] > -1e-9
+            assert err["complementarity"] < 1e-8
+            ss = solve_compliant(terms.wrench, g, b, terms.viscous_guess(), eps, tol=1e-11)
+            assert np.allclose(ss.xi, sol.xi, atol=1e-7)
+            if isinstance(ground, ViscousDrag):  # the convex program of the soft contacts, by scipy
+                from scipy.optimize import minimize
+
+                f0, dw = terms.wrench(np.zeros(3))
+                kmat = -dw
+
+                def obj(x, kmat=kmat, f0=f0, g=g, b=b, eps=eps):
+                    v = np.maximum(0.0, -(g.T @ x + b))
+                    return 0.5 * x @ kmat @ x - f0 @ x + 0.5 * np.sum(v**2) / eps, kmat @ x - f0 - g @ v / eps
+
+                ref = minimize(obj, np.zeros(3), jac=True, method="BFGS", options={"gtol": 1e-12})
+                assert np.allclose(ref.x, sol.xi, atol=1e-6)
+            checked += 1
+    assert checked >= 8
