@@ -106,6 +106,16 @@ def oal(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     return subprocess.run([*OAL, *args], capture_output=True, text=True, cwd=cwd, timeout=120)
 
 
+def oal_here(capsys, *args: str) -> subprocess.CompletedProcess:
+    """The same `oal` command run in this process (faster; same parser and handler)."""
+    from oal_gait.cli import main
+
+    capsys.readouterr()
+    code = main(list(args))
+    out = capsys.readouterr()
+    return subprocess.CompletedProcess(list(args), code, out.out, out.err)
+
+
 def digest(root: Path) -> dict[str, str]:
     return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
             for p in sorted(root.rglob("*")) if p.is_file()}
@@ -123,7 +133,7 @@ def data_dir(tmp_path_factory) -> Path:
     return d
 
 
-def test_analyze_json_known_answers_and_report(data_dir, tmp_path):
+def test_analyze_json_known_answers_and_report(data_dir, tmp_path, capsys):
     before = digest(data_dir)
     res = oal("analyze", str(data_dir / "lateral"), str(data_dir / "ahead"), str(data_dir / "ahead2"),
               "--json", "--report", str(tmp_path / "report"), cwd=tmp_path)
@@ -178,23 +188,23 @@ def test_analyze_json_known_answers_and_report(data_dir, tmp_path):
         assert (report.parent / png).stat().st_size > 1000
     assert digest(data_dir) == before
     # a second run may not overwrite that report
-    again = oal("analyze", str(data_dir / "lateral"), "--report", str(tmp_path / "report"), cwd=tmp_path)
+    again = oal_here(capsys, "analyze", str(data_dir / "lateral"), "--report", str(tmp_path / "report"))
     assert again.returncode == 1 and "not empty; refusing to overwrite" in again.stderr
     assert report.read_text() == text
 
 
-def test_analyze_arena_option_overrides_sidecar(data_dir, tmp_path):
+def test_analyze_arena_option_overrides_sidecar(data_dir, tmp_path, capsys):
     arena = tmp_path / "far.yaml"
     arena.write_text(yaml.safe_dump({"name": "far", "units": "m",
                                      "posts": {"radius": R, "centers": [[10.0, 10.0]]}}))
-    res = oal("analyze", str(data_dir / "ahead"), "--arena", str(arena), "--json", "--no-report", cwd=tmp_path)
+    res = oal_here(capsys, "analyze", str(data_dir / "ahead"), "--arena", str(arena), "--json", "--no-report")
     assert res.returncode == 0, res.stderr
     b = json.loads(res.stdout)["bags"][0]
     assert b["arena"] == "far" and b["contacts"] == [] and b["contact_fraction"] == 0.0
     assert b["met_detrimental"] is False
 
 
-def test_bad_inputs_give_clear_errors(data_dir, tmp_path):
+def test_bad_inputs_give_clear_errors(data_dir, tmp_path, capsys):
     before = digest(data_dir)
     not_bag = tmp_path / "notes.txt"
     not_bag.write_text("hello")
@@ -221,10 +231,10 @@ def test_bad_inputs_give_clear_errors(data_dir, tmp_path):
         ((str(data_dir / "lateral"), "--arena", str(bad_arena)), "bad_arena.yaml"),
     ]
     for args, needle in cases:
-        res = oal("analyze", *args, "--no-report", cwd=tmp_path)
+        res = oal_here(capsys, "analyze", *args, "--no-report")
         assert res.returncode == 1, (args, res.stdout, res.stderr)
         assert res.stderr.startswith("oal analyze: error: ") and needle in res.stderr, (needle, res.stderr)
         assert "Traceback" not in res.stderr
-    assert "radius" in oal("analyze", str(data_dir / "lateral"), "--arena", str(bad_arena), "--no-report",
-                           cwd=tmp_path).stderr
+    assert "radius" in oal_here(capsys, "analyze", str(data_dir / "lateral"), "--arena", str(bad_arena),
+                                "--no-report").stderr
     assert digest(data_dir) == before

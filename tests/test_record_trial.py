@@ -182,7 +182,7 @@ def test_interrupted_trial_stops_the_gait_and_closes_the_bag(tmp_path, sig):
         try:
             first = proc.stdout.readline()  # "trial 1/3: ..." once the recorder receives data
             assert first.startswith("trial 1/3: travelling_wave for 50 cycles"), first
-            time.sleep(2.0)  # the gait is running now (ramp 0.2 s, period 0.6 s)
+            time.sleep(1.0)  # the gait is running now (ramp 0.2 s, period 0.6 s)
             proc.send_signal(sig)
             sout, err = proc.communicate(timeout=60)
         finally:
