@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import struct
 import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
@@ -471,7 +472,7 @@ def read_bag(path: str | Path, topics: Iterable[str] | None = None) -> BagConten
                 out[conn.topic].append((stamp, store.deserialize_cdr(raw, conn.msgtype)))
     except ReaderError as exc:
         raise BagError(f"{p}: not a readable rosbag2 bag: {exc}") from None
-    except (KeyError, ValueError, TypeError, AssertionError, IndexError) as exc:
+    except (KeyError, ValueError, TypeError, AssertionError, IndexError, struct.error) as exc:
         raise BagError(f"{p}: corrupt bag contents: {exc!r}") from None
     except OSError as exc:
         raise BagError(f"{p}: cannot read bag: {exc}") from None
