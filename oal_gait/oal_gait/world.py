@@ -170,6 +170,7 @@ class WorldState:
     xi: np.ndarray = field(default_factory=lambda: np.zeros(3))
     r_offset: np.ndarray = field(default_factory=lambda: np.zeros(0))  # servo yield (actual - commanded)
     yield_shift_m: float = 0.0  # total distance the servo-yield projections moved the body frame
+    yield_shift_xy: np.ndarray = field(default_factory=lambda: np.zeros(2))  # their vector sum (world)
     warm: dict[tuple[int, int, int], bool] = field(default_factory=dict)  # active contacts by key
 
 
@@ -355,8 +356,10 @@ class World:
                 return -mm @ z, -mm
 
             sol = solve_contacts(fn, a.T, cs.gap, np.zeros(3 + nj))
+            before = self.state.pose[:2].copy()
             self.state.pose = compose(self.state.pose, se2_exp(sol.xi[:3], 1.0))
             self.state.yield_shift_m += float(np.hypot(sol.xi[0], sol.xi[1]))
+            self.state.yield_shift_xy = self.state.yield_shift_xy + (self.state.pose[:2] - before)
             self.state.r_offset = self.state.r_offset + sol.xi[3:]
             r = r + sol.xi[3:]
             yielded = True
@@ -523,6 +526,7 @@ class TrialRecord:
     solver_counts: dict[str, int]
     r_offset: np.ndarray | None = None  # (n+1, J) servo-yield offsets (actual - commanded joint angles)
     yield_shift_m: float = 0.0  # total body-frame displacement made by servo-yield projections
+    yield_shift_xy: np.ndarray | None = None  # their vector sum in the world (m)
 
     def cycle_start_index(self, k: int) -> int:
         """Index of the state at the start of cycle k (t = k T)."""
@@ -622,6 +626,8 @@ class TrialRecord:
             # jams: how far the servo-yield model bent the joints and moved the body (module doc)
             "max_servo_yield_rad": float(np.abs(self.r_offset).max()) if self.r_offset is not None else 0.0,
             "yield_shift_bl": self.yield_shift_m / body_length,
+            "yield_forward_bl": float(self.yield_shift_xy @ f / body_length) if self.yield_shift_xy is not None
+            else 0.0,
             "solver_steps": dict(self.solver_counts),
         }
 
@@ -654,6 +660,7 @@ def simulate_gait(world: World, drive: ShapeDrive, cycles: int, steps_per_cycle:
     offsets = np.zeros((n + 1, world.chain.n_joints))
     offsets[0] = world.state.r_offset
     shift_start = world.state.yield_shift_m
+    shift_xy_start = world.state.yield_shift_xy.copy()
     yielded = 0
     for k in range(n):
         # the step's contact geometry is the start state's; its velocity the midpoint's
@@ -678,6 +685,7 @@ def simulate_gait(world: World, drive: ShapeDrive, cycles: int, steps_per_cycle:
     markers = world.markers_at(drive.angles(mt) + moff, mpose)
     counts["yield"] = yielded
     shift0 = world.state.yield_shift_m
-    return TrialRecord(r_offset=offsets, yield_shift_m=shift0 - shift_start, t=times, pose=poses, r=r_nodes + offsets, links=links, xi=xis, ground_power=power, min_gap=gaps,
+    return TrialRecord(r_offset=offsets, yield_shift_m=shift0 - shift_start,
+                       yield_shift_xy=world.state.yield_shift_xy - shift_xy_start, t=times, pose=poses, r=r_nodes + offsets, links=links, xi=xis, ground_power=power, min_gap=gaps,
                        contacts=contacts, marker_t=mt, markers=markers, period_s=period, cycles=cycles,
                        ramp_s=n_ramp * dt, frame=world.frame.name, solver_counts=counts)
