@@ -101,7 +101,10 @@ def _specs(cfg: DemoConfig, env: dict[str, str], tty: Path, state_port: int, nat
                                    "--truth-csv", str(truth_csv), "--arena-json", str(arena_file)],
                     env=env, ready_pattern="mock world ready", stop_signal=2),
         ProcessSpec("ax12_driver", [str(exe("oal_driver", "ax12_driver")), *_ros_args(
-            {"port": str(tty), "rate_hz": cfg.driver_rate_hz, "read_back": "yaw"})],
+            # the mock bus is a Python process on a shared machine: allow it the FTDI default's
+            # 16 ms reply time rather than a tuned 1 ms adapter's, so a busy moment is no lost ping
+            {"port": str(tty), "rate_hz": cfg.driver_rate_hz, "read_back": "yaw", "latency_timer_ms": 16,
+             "retries": 3})],
                     env=env, ready_pattern="torque on, running", ready_timeout_s=40),
         ProcessSpec("mocap_bridge", [str(exe("oal_tracking", "mocap_bridge")), *_ros_args(
             {"server_address": "127.0.0.1", "command_port": natnet_port})],
