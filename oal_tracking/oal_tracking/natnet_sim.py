@@ -428,9 +428,16 @@ class NatNetServer:
         with self._lock:
             epoch = self._epoch
             clients = list(self.clients)
-        # The transmit ticks and the wall clock are read together, so the log's wall time is
-        # the transmit time stamped in the frame (encoding then counts as transit delay).
-        tx, wall = self.ticks(), self.wall_ns()
+        # The transmit ticks and the wall clock are read together (bracketed, retried if the
+        # thread was preempted in between), so the log's wall time is the transmit time stamped
+        # in the frame (encoding then counts as transit delay).
+        for _ in range(5):
+            w0 = self.wall_ns()
+            tx = self.ticks()
+            w1 = self.wall_ns()
+            if w1 - w0 < 100_000:
+                break
+        wall = (w0 + w1) // 2
         mid = tx - int(cfg.exposure_latency_s * cfg.clock_frequency)
         self.frames_generated += 1
         if not drop:
