@@ -2,7 +2,7 @@
 
 A trial as `oal sim` runs it (no ROS): the paper's sparse template (sparse_ellipse,
 config/gaits/paper.yaml) at a 4 s period, half-period ramp-in and 3 cycles on dry
-friction, at the default 200 steps per cycle (and 100 for comparison), without the
+friction, at 200 steps per cycle and at the default 100 of `oal sim`/`oal study`, without the
 per-state exact clearance (the study's setting; `oal sim` adds it). Real-time factor =
 simulated seconds / wall seconds, best of --repeat runs; the target is 20x.
 
@@ -51,11 +51,11 @@ def main() -> int:
                 sim, wall, counts = trial(robot, name, args.gait, steps)
                 best = min(best, wall)
             rtf = sim / best
-            if steps == 200:
+            if steps == 100:
                 worst = min(worst, rtf)
             print(f"{name:<20} {steps:>11} {sim:>7.1f} {best:>8.3f} {rtf:>6.1f}x {TARGET:>6.0f}x "
                   f"{rtf / TARGET:>10.2f}  {counts}")
-    print(f"slowest arena at 200 steps/cycle: {worst:.1f}x real time ({'meets' if worst >= TARGET else 'below'} "
+    print(f"slowest arena at the default 100 steps/cycle: {worst:.1f}x real time ({'meets' if worst >= TARGET else 'below'} "
           f"the {TARGET:.0f}x target)")
     return 0
 
