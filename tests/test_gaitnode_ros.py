@@ -240,8 +240,9 @@ def test_gait_change_at_a_boundary_rejections_with_reasons_stop_and_sigterm(ros,
         assert ros.spin_until(lambda: time.monotonic() - t_idle > 0.3, 1.0)
         assert ros.call("gait_generator/stop").success is False
         proc.send_signal(signal.SIGTERM)
-        assert proc.wait(timeout=10) == 0
+        code = proc.wait(timeout=10)
         out = proc.stdout.read()
+        assert code == 0, out[-3000:]
     assert "Traceback" not in out and "rejected parameter change" in out
     states = [ros.state(i) for i in range(len(ros.states))]
     i_switch = next(i for i, s in enumerate(states) if s["hardware_id"] == "travelling_wave")

@@ -179,18 +179,28 @@ def test_broadcast_write_reaches_all_and_nobody_answers(bus):
     assert all(ph.read1ByteTxRx(port, i, 24)[0] == 0 for i in range(1, 12))
 
 
+def read_answered(read, port, dxl_id, address, tries=3):
+    """A read that got an answer (a busy machine may delay the mock past the reply timeout)."""
+    for _ in range(tries):
+        value, result, err = read(port, dxl_id, address)
+        if result == sdk.COMM_SUCCESS:
+            return value, result, err
+    return value, result, err
+
+
 def test_overload_alarm_and_recovery(bus, mock):
     port, ph = bus
     mock.control.send(overload=[4])
     ph.write1ByteTxRx(port, 4, 24, 1)
     time.sleep(0.05)
-    value, result, err = ph.read2ByteTxRx(port, 4, 34)
+    value, result, err = read_answered(ph.read2ByteTxRx, port, 4, 34)
     assert result == 0 and err & p1.ERR_OVERLOAD and value == 0  # alarm shutdown: torque limit 0
     mock.control.send(overload=[])
-    assert ph.read2ByteTxRx(port, 4, 36)[2] & p1.ERR_OVERLOAD  # latched until recovery
+    _, result, err = read_answered(ph.read2ByteTxRx, port, 4, 36)
+    assert result == 0 and err & p1.ERR_OVERLOAD  # latched until recovery
     assert ph.write2ByteTxRx(port, 4, 34, 1023)[0] == 0
     time.sleep(0.03)
-    assert ph.read2ByteTxRx(port, 4, 34) == (1023, 0, 0)
+    assert read_answered(ph.read2ByteTxRx, port, 4, 34) == (1023, 0, 0)
 
 
 def test_overheating_alarm(bus, mock):

@@ -19,7 +19,9 @@ Interface (the project's ROS contract):
 from __future__ import annotations
 
 import math
+import signal
 import sys
+import threading
 
 import numpy as np
 import rclpy
@@ -27,8 +29,9 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
@@ -215,13 +218,23 @@ class GaitGenerator(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    """Entry point of `gait_generator` and `oal gait-node`; exit 0 on SIGINT/SIGTERM, 1 on bad settings."""
-    rclpy.init(args=args)
+    """Entry point of `gait_generator` and `oal gait-node`; exit 0 on SIGINT/SIGTERM, 1 on bad settings.
+
+    SIGINT/SIGTERM are handled here, not by rclpy: rclpy's handler shuts the context down
+    from the signal, and an executor between two waits then fails on the dead context
+    (RCLError) instead of ending cleanly. A flag checked between spins has no such race.
+    """
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     node: GaitGenerator | None = None
     code = 0
     try:
+        executor = SingleThreadedExecutor()
         node = GaitGenerator()
-        rclpy.spin(node)
+        executor.add_node(node)
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.05)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (SettingsError, GaitLibraryError, RobotConfigError, ParameterException) as exc:
@@ -231,6 +244,8 @@ def main(args: list[str] | None = None) -> int:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return code
 
 
