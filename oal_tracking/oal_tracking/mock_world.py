@@ -12,6 +12,7 @@ exactly the robot's path: gait node -> driver -> serial bus -> servos -> body ->
 
 from __future__ import annotations
 
+import copy
 import csv
 import json
 import math
@@ -24,6 +25,7 @@ from typing import IO
 import numpy as np
 
 from oal_driver.units import ticks_to_rad
+from oal_gait.lcp import ContactSolveError
 from oal_gait.robot import Robot
 from oal_gait.world import StepResult, World
 
@@ -128,6 +130,7 @@ class MockWorld:
         self.markers = markers
         self.max_step_s = max_step_s
         self.steps = 0
+        self.refined_steps = 0  # intervals that needed finer steps to solve their contacts
         self.max_penetration_m = 0.0
         self._last: tuple[float, np.ndarray] | None = None
         self._csv = csv.writer(truth_csv) if truth_csv is not None else None
@@ -149,14 +152,17 @@ class MockWorld:
         dt = reading.t - t0
         if dt <= 0:
             return None
+        saved = copy.deepcopy(self.world.state)
         # A gap in the stream (start-up, a paused process) is taken in bounded sub-steps.
         n = max(1, math.ceil(dt / self.max_step_s))
-        h = dt / n
-        rdot = (r - r0) / dt
-        result: StepResult | None = None
-        for k in range(n):
-            r_start = r0 + rdot * (k * h)
-            result = self.world.step(r_start + 0.5 * h * rdot, rdot, h, r_start=r_start)
+        try:
+            result = self._advance(r0, r, dt, n)
+        except ContactSolveError:
+            # many simultaneous contacts can defeat one contact solve; retry the interval from
+            # the same state in finer steps, and fail loudly if that does not help either
+            self.world.state = saved
+            self.refined_steps += 1
+            result = self._advance(r0, r, dt, 8 * n)
         if not np.all(np.isfinite(self.world.state.pose)):
             raise MockWorldError(f"the simulated body left the plane of numbers at t={reading.t:.3f}: "
                                  f"pose {self.world.state.pose.tolist()}")
@@ -172,6 +178,17 @@ class MockWorld:
                 self._csv.writerow([f"{reading.t:.6f}", f"{pose[0]:.6f}", f"{pose[1]:.6f}", f"{pose[2]:.6f}",
                                     int(np.count_nonzero(result.force > 0)), gap, *[f"{x:.5f}" for x in r],
                                     *[f"{v:.6f}" for v in self.world.markers().reshape(-1)]])
+        return result
+
+    def _advance(self, r0: np.ndarray, r: np.ndarray, dt: float, n: int) -> StepResult:
+        """Move the body from servo angles r0 to r over dt seconds in n exponential-midpoint steps."""
+        h = dt / n
+        rdot = (r - r0) / dt
+        result: StepResult | None = None
+        for k in range(n):
+            r_start = r0 + rdot * (k * h)
+            result = self.world.step(r_start + 0.5 * h * rdot, rdot, h, r_start=r_start)
+        assert result is not None
         return result
 
     def run(self, listener: ServoStateListener, stop: threading.Event, idle_timeout_s: float = 0.5) -> None:

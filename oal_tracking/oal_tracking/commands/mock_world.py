@@ -71,5 +71,6 @@ def run(args: argparse.Namespace) -> int:
             truth.close()
     pose = world.state.pose
     print(f"mock world stopped after {mock.steps} steps at pose x={pose[0]:.4f} y={pose[1]:.4f} "
-          f"heading={pose[2]:.4f}; max penetration {mock.max_penetration_m * 1000:.2f} mm", flush=True)
+          f"heading={pose[2]:.4f}; max penetration {mock.max_penetration_m * 1000:.2f} mm; "
+          f"{mock.refined_steps} intervals re-solved in finer steps", flush=True)
     return 0
