@@ -142,3 +142,37 @@ def test_run_follows_until_stopped():
         listener.close()
     assert not th.is_alive() and mock.steps >= 5
     np.testing.assert_allclose(world.state.r, yaw_angles(robot, {i: 512 + 3 * 9 for i in range(1, 12)}), atol=0.02)
+
+
+def test_a_failed_contact_solve_is_retried_in_finer_steps_from_the_same_state():
+    from oal_gait.lcp import ContactSolveError
+
+    robot = load_robot()
+    world = World(robot, load_arena("free", robot=robot), "coulomb")
+    mock = MockWorld(robot, world, LatestMarkers(world.markers(), 0.03))
+    straight = {i: 512 for i in range(1, 12)}
+    mock.apply(ServoReading(0.0, straight))
+    real_step = world.step
+    calls = []
+
+    def flaky_step(r, rdot, dt, r_start=None):
+        calls.append(dt)
+        if len(calls) == 1:  # the first, coarse attempt fails after the state was copied
+            world.state.pose = world.state.pose + 1.0  # a half-done step must not survive
+            raise ContactSolveError("no working set")
+        return real_step(r, rdot, dt, r_start=r_start)
+
+    world.step = flaky_step
+    bent = {**straight, 1: 530, 3: 500}
+    mock.apply(ServoReading(0.01, bent))
+    assert mock.refined_steps == 1
+    assert calls[0] == pytest.approx(0.01) and len(calls) == 1 + 8
+    assert all(h == pytest.approx(0.01 / 8) for h in calls[1:])
+    assert np.all(np.abs(world.state.pose) < 0.01)  # restored, then moved by the real steps only
+
+    def always_failing(r, rdot, dt, r_start=None):
+        raise ContactSolveError("no working set")
+
+    world.step = always_failing
+    with pytest.raises(ContactSolveError):
+        mock.apply(ServoReading(0.02, straight))
