@@ -12,19 +12,9 @@ from oal_driver.bus import Ax12Bus, PortLostError, PortOpenError, StartupError
 from oal_driver.controller import Controller, joints_from_robot
 from oal_driver.mockbus import MockBusProcess, iter_sync_writes, read_trace
 from oal_gait.robot import load_robot
+from support.ax12 import TICKS_PER_RAD, expected_ticks  # noqa: E402
 
 ROBOT = load_robot()
-TICKS_PER_RAD = 1023 / math.radians(300)  # e-manual: 1023 ticks over 300 degrees
-
-
-def expected_ticks(joint, angle):
-    """Independent conversion from the robot description: clamp to the limit, scale, offset,
-    round to the nearest tick, but never a tick beyond the limit."""
-    a = max(-joint.limit_rad, min(joint.limit_rad, angle))
-    centre = 512 + joint.offset_ticks
-    ticks = round(centre + joint.direction * a * TICKS_PER_RAD)
-    span = joint.limit_rad * TICKS_PER_RAD
-    return max(math.ceil(centre - span), min(math.floor(centre + span), ticks))
 
 
 def make_bus(path, **kw):

@@ -18,24 +18,22 @@ import yaml
 from oal_driver import protocol1 as p1
 from oal_driver.mockbus import MockBusProcess, iter_sync_writes, read_trace
 from oal_gait.robot import load_robot
-from support.ros import get_remote_parameters, installed_executable, running, spin_until, workspace_env
+from support.ros import (
+    get_remote_parameters,
+    installed_executable,
+    private_node,
+    running,
+    spin_until,
+    workspace_env,
+)
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
+from support.ax12 import TICKS_PER_RAD, expected_ticks  # noqa: E402
+
 ROBOT = load_robot()
-TICKS_PER_RAD = 1023 / math.radians(300)
 YAW_IDS = [j.servo_id for j in ROBOT.yaw_joints]
 TORQUE_OFF_BROADCAST = bytes.fromhex("fffffe04031800e2")  # WRITE(254, 24, 0)
-
-
-def expected_ticks(joint, angle):
-    """Independent conversion from the robot description: clamp to the limit, scale, offset,
-    round to the nearest tick, but never a tick beyond the limit."""
-    a = max(-joint.limit_rad, min(joint.limit_rad, angle))
-    centre = 512 + joint.offset_ticks
-    ticks = round(centre + joint.direction * a * TICKS_PER_RAD)
-    span = joint.limit_rad * TICKS_PER_RAD
-    return max(math.ceil(centre - span), min(math.floor(centre + span), ticks))
 
 
 def driver_cmd(tmp_path, port, **params):
@@ -55,17 +53,8 @@ def finish(proc, sig=signal.SIGINT, timeout=10.0):
 
 @pytest.fixture
 def ros():
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node("driver_test", context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    yield node, executor
-    node.destroy_node()
-    rclpy.shutdown(context=context)
+    with private_node("driver_test") as pair:
+        yield pair
 
 
 def cycles_between_sync_writes(trace):

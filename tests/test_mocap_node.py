@@ -18,27 +18,15 @@ from oal_tracking.natnet_sim import (
     free_udp_port,
     multicast_loopback_works,
 )
-from support.ros import installed_executable, running, spin_until, workspace_env
+from support.ros import installed_executable, private_node, running, spin_until, workspace_env
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 
 @pytest.fixture
 def ros():
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    node = rclpy.create_node("mocap_test_listener", context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
-    try:
-        yield node, ex
-    finally:
-        ex.shutdown()
-        node.destroy_node()
-        rclpy.shutdown(context=ctx)
+    with private_node("mocap_test_listener") as pair:
+        yield pair
 
 
 def _params_file(tmp_path, **params) -> str:

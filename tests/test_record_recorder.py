@@ -20,25 +20,15 @@ import yaml
 
 from oal_tracking.bagio import read_bag
 from oal_tracking.midline_cloud import make_midline, unpack_midline
-from support.ros import installed_executable, running, spin_until, workspace_env
+from support.ros import installed_executable, private_node, running, spin_until, workspace_env
 
 pytestmark = pytest.mark.ros
 
 
 @pytest.fixture
 def ros():
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    node = rclpy.create_node("record_test_pub", context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
-    yield node, ex
-    ex.shutdown()
-    node.destroy_node()
-    rclpy.shutdown(context=ctx)
+    with private_node("record_test_pub") as pair:
+        yield pair
 
 
 def recorder_cmd(tmp_path: Path, **params) -> list[str]:

@@ -28,6 +28,25 @@ def installed_executable(pkg: str, exe: str) -> Path:
 
 
 @contextmanager
+def private_node(name: str) -> Iterator[tuple]:
+    """An rclpy node on a context of its own, with its executor: (node, executor)."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node(name, context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        yield node, executor
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+@contextmanager
 def running(cmd: list[str], env: dict[str, str] | None = None, cwd: str | Path | None = None,
             stop_signal: int = signal.SIGINT, timeout: float = 10.0) -> Iterator[subprocess.Popen]:
     """Run a process for the duration of the block; stop it with SIGINT, then kill."""
