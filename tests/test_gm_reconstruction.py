@@ -71,7 +71,7 @@ def test_lie_bracket_correction_has_higher_order(model):
         e_da.append(np.linalg.norm(est.exact - est.DA_estimate))
     p_curl = np.polyfit(np.log(sizes), np.log(e_curl), 1)[0]
     p_da = np.polyfit(np.log(sizes), np.log(e_da), 1)[0]
-    assert 1.8 < p_curl < 2.2, (e_curl, p_curl)
+    assert p_curl == pytest.approx(2.0, abs=0.2), (e_curl, p_curl)
     assert p_da > 2.8, (e_da, p_da)
     assert np.all(np.array(e_da) < np.array(e_curl))
 
@@ -89,7 +89,7 @@ def test_lie_bracket_orders_for_dry_friction():
         e_da.append(np.linalg.norm(est.exact - est.DA_estimate))
     p_curl = np.polyfit(np.log(sizes), np.log(e_curl), 1)[0]
     p_da = np.polyfit(np.log(sizes), np.log(e_da), 1)[0]
-    assert 1.8 < p_curl < 2.2 and p_da > 2.7, (e_curl, e_da)
+    assert p_curl == pytest.approx(2.0, abs=0.2) and p_da > 2.7, (e_curl, e_da)
 
 
 def test_line_integral_equals_curl_estimate_and_walls_motion_is_pure_translation():

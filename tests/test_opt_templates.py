@@ -119,4 +119,4 @@ def test_effective_paths_keep_exactly_the_starts_above_threshold():
     for path, value in zip(eff.paths, eff.values, strict=True):
         assert np.all(path[:, 1] == path[0, 1])
         assert path[-1, 0] == pytest.approx(1.0)
-        assert 1 - path[0, 0] == pytest.approx(value)
+        assert pytest.approx(value) == 1 - path[0, 0]
