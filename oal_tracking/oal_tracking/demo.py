@@ -15,13 +15,13 @@ from __future__ import annotations
 
 import math
 import os
-import socket
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from . import rosenv
+from .natnet_sim import free_udp_port
 from .supervisor import ProcessSpec, Supervisor
 
 
@@ -67,12 +67,6 @@ class DemoResult:
     report: dict[str, Any] = field(default_factory=dict)
     wall_time_s: float = 0.0
     exit_codes: dict[str, int | None] = field(default_factory=dict)
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _ros_args(params: dict[str, Any]) -> list[str]:
