@@ -35,7 +35,9 @@ def _float_list(text: str) -> list[float]:
     return _floats(text, len(text.split(",")), "list")
 
 
-def _model_options(p: argparse.ArgumentParser) -> None:
+def add_model_options(p: argparse.ArgumentParser, with_frame: bool = True) -> None:
+    """The model options every geometric-mechanics command shares (also `oal optimize`, whose
+    body frame is set by the contact link, hence ``with_frame=False``)."""
     g = p.add_argument_group("model")
     g.add_argument("--links", type=int, help="equal links of total length 1 (default: the robot of config/robot.yaml)")
     g.add_argument("--modes", choices=("serpenoid", "identity"), default="serpenoid",
@@ -44,8 +46,13 @@ def _model_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--ground", choices=("viscous", "coulomb"), default="coulomb",
                    help="resistive force model: linear drag or dry (regularised) Coulomb friction (default)")
     g.add_argument("--drag-ratio", type=float, default=1.0, help="anisotropy K = c_n/c_t or mu_n/mu_t (default 1)")
-    g.add_argument("--frame", default="com-mean", help=f"body frame: {FRAMES_HELP} (default com-mean)")
+    if with_frame:
+        g.add_argument("--frame", default="com-mean", help=f"body frame: {FRAMES_HELP} (default com-mean)")
     g.add_argument("--elements", type=int, default=10, help="RFT elements per link (default 10)")
+
+
+def _model_options(p: argparse.ArgumentParser) -> None:
+    add_model_options(p)
     p.add_argument("--json", action="store_true", help="machine-readable output")
 
 

@@ -5,19 +5,12 @@ from __future__ import annotations
 import argparse
 import json
 
+from .gm import add_model_options
+
 
 def add_model_args(p: argparse.ArgumentParser) -> None:
-    """Model options shared with `oal gm point` (the body frame is set by the contact link)."""
-    p.add_argument("--links", type=int, default=None,
-                   help="equal links of total length 1 instead of the robot of config/robot.yaml")
-    p.add_argument("--modes", choices=("serpenoid", "identity"), default="serpenoid",
-                   help="shape modes: the paper's serpenoid basis, or identity (two-joint swimmer)")
-    p.add_argument("--fs", type=float, default=0.5, help="spatial frequency of the serpenoid basis (default 0.5)")
-    p.add_argument("--ground", choices=("coulomb", "viscous"), default="coulomb",
-                   help="ground model: dry Coulomb friction (default, the paper's hard ground) or viscous drag")
-    p.add_argument("--drag-ratio", type=float, default=1.0,
-                   help="anisotropy mu_n/mu_t or c_n/c_t (default 1: isotropic)")
-    p.add_argument("--elements", type=int, default=10, help="RFT elements per link (default 10)")
+    """`oal gm`'s model options (the body frame is set by the contact link) and the lattice options."""
+    add_model_options(p, with_frame=False)
     p.add_argument("--grid", type=int, default=40, help="lattice size n: (n+1) x (n+1) vertices (default 40)")
     p.add_argument("--theta-m", type=float, default=None,
                    help="shape-space half range theta_m in rad (default: the largest box within the "
