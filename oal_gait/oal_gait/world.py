@@ -54,6 +54,7 @@ import numpy as np
 from .arena import Arena
 from .chain import Chain, FrameSpec, element_shape_velocity, link_poses, parse_frame
 from .contacts import ContactSet, find_contacts
+from .gait_schedule import raised_cosine
 from .lcp import ContactSolution, ContactSolveError, solve_compliant, solve_contacts
 from .rft import CoulombFriction, GroundModel, ViscousDrag, ground_from_name
 from .robot import Robot
@@ -484,11 +485,9 @@ class ShapeDrive:
         t = np.asarray(t, dtype=float)
         if self.ramp_s <= 0:
             return np.ones_like(t), np.zeros_like(t)
-        u = np.clip((t + self.ramp_s) / self.ramp_s, 0.0, 1.0)
-        inside = (u > 0) & (u < 1)
-        e = 0.5 * (1.0 - np.cos(np.pi * u))
-        de = np.where(inside, 0.5 * np.pi * np.sin(np.pi * u) / self.ramp_s, 0.0)
-        return e, de
+        # the gait generator's own envelope (gait_schedule.raised_cosine), element-wise
+        e, de_du = np.vectorize(raised_cosine, otypes=[float, float])((t + self.ramp_s) / self.ramp_s)
+        return e, de_du / self.ramp_s
 
     def angles(self, t: np.ndarray) -> np.ndarray:
         t = np.asarray(t, dtype=float)
