@@ -164,3 +164,27 @@ def test_isotropic_balance_minimises_the_dissipated_power():
         speed = np.abs(v).max()
         assert power(ours) <= best.fun + 1e-6 * speed
         np.testing.assert_allclose(ours, best.x, atol=1e-3 * max(speed, np.abs(ours).max()))
+
+
+def test_isotropic_balance_is_the_conic_minimiser_of_the_dissipated_power():
+    """The same minimum found by a conic solver (cvxpy with Clarabel: exact Coulomb cones, no
+    regularisation, this file's own kinematics): the engine's regularised solve agrees to the
+    regularisation's order and comes closer as eps shrinks."""
+    cvxpy = pytest.importorskip("cvxpy")
+    for _ in range(3):
+        w, wd = RNG.uniform(-0.9, 0.9, 2), RNG.normal(size=2)
+        errors = []
+        for eps in (1e-3, 1e-5):
+            model = Model.default(ground=CoulombFriction(1.0, 1.0, eps), frame="head")
+            r, rd = joint_angles(model.basis, w), model.basis @ wd
+            p, _, v, lens = _head_frame_elements(model, r, rd)
+            x = cvxpy.Variable(3)
+            rows = [v[e] + x[:2] + x[2] * np.array([-p[e, 1], p[e, 0]]) for e in range(lens.size)]
+            cost = sum(lens[e] * cvxpy.norm(rows[e]) for e in range(lens.size))
+            cvxpy.Problem(cvxpy.Minimize(cost)).solve(
+                solver="CLARABEL", tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12
+            )
+            ref = np.asarray(x.value)
+            errors.append(float(np.abs(body_velocity(model, w, wd).xi - ref).max()))
+        speed = float(np.abs(ref).max())
+        assert errors[0] < 1e-3 * speed and errors[1] < errors[0], errors

@@ -3,20 +3,24 @@ symmetries, the free cycle, and bad input."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
-from oal_description.chain import frame_pose, link_segments
+from oal_description.chain import link_poses, link_segments
 from oal_description.modes import joint_angles
-from oal_gait.mechanics.balance import solve_body_velocity
+from oal_gait.mechanics.balance import GroundTerms
 from oal_gait.mechanics.connection import Model
-from oal_gait.mechanics.reconstruction import GaitPath, magnus_poses, reconstruct, se2_compose
+from oal_gait.mechanics.reconstruction import GaitPath, reconstruct, se2_compose
 from oal_gait.obstacles import one_post as op
 
 MODEL = Model.default()
 TRAVELLING = GaitPath.ellipse(0.7, math.pi / 2, math.pi / 4)
+
+
+SCENARIOS = [(1, "left", 0.25), (2, "left", 0.25), (3, "right", 0.6), (2, "right", 0.75)]
 
 
 def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
@@ -25,68 +29,68 @@ def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     return float(np.min(np.linalg.norm(a + u[:, None] * ab - p, axis=-1)))
 
 
-def _centroid_by_frames(model: Model, path: GaitPath, cyc: op.ClosedCycle, n_steps: int) -> np.ndarray:
-    """Centroid poses through the contact phase from the contact-frame balance converted to the
-    com-mean frame's body velocity (frame change by finite differences of the chain's own frame
-    poses) and integrated by Magnus steps: a route that never uses the post's position."""
-    m = int(round(cyc.contact_fraction * n_steps))
-    h = 2 * math.pi / n_steps
-    c = np.array([0.5 - math.sqrt(3) / 6, 0.5 + math.sqrt(3) / 6])
-    t = cyc.t[0] + h * (np.arange(m)[:, None] + c[None, :])
-    s_nodes = np.interp(t, cyc.t[: m + 1], cyc.s)  # s at the nodes, from the model's step ends
-    xi_com = np.zeros((m, 2, 3))
-    dt = 1e-6
-    for i in range(m):
-        for j in range(2):
-            k, d = op.locate(model, np.array([s_nodes[i, j]]))
-            frame = f"link:{int(k[0]) + 1}"
-            w, wd = path.position(np.array([t[i, j]]))[0], path.velocity(np.array([t[i, j]]))[0]
-            sol = solve_body_velocity(
-                model.chain,
-                model.ground,
-                joint_angles(model.basis, w),
-                model.basis @ wd,
-                frame,
-                ("y",),
-                offset=float(d[0]),
-            )
-            v, om = sol.xi[:2], sol.xi[2]
-
-            def pose(tt, frame=frame, d=d):  # com-mean in the contact frame (material point fixed)
-                x, y, a = frame_pose(
-                    model.chain,
-                    joint_angles(model.basis, path.position(np.array([tt]))[0]),
-                    "com-mean",
-                    frame,
-                )
-                return np.array([float(x) - float(d[0]), float(y), float(a)])
-
-            p0, pp, pm = pose(t[i, j]), pose(t[i, j] + dt), pose(t[i, j] - dt)
-            rate = (pp - pm) / (2 * dt)
-            vel = v + om * np.array([-p0[1], p0[0]]) + rate[:2]  # com origin velocity, contact axes
-            ca, sa = math.cos(p0[2]), math.sin(p0[2])
-            xi_com[i, j] = [ca * vel[0] + sa * vel[1], -sa * vel[0] + ca * vel[1], om + rate[2]]
-    return magnus_poses(xi_com, h)
-
-
-def test_post_stays_on_the_body_through_the_contact_phase():
-    n = 100
-    cyc = op.closed_cycle(MODEL, TRAVELLING, 1, "left", 0.25, n_steps=n)
-    m = int(round(cyc.contact_fraction * n))
-    assert m > 20 and cyc.s.max() > 0.06  # contact passes from link 1 to link 2
-    poses = _centroid_by_frames(MODEL, TRAVELLING, cyc, n)
-    np.testing.assert_allclose(poses[:, :2], cyc.centroid[: m + 1, :2], atol=1e-3)
-    for k in range(m + 1):
+@pytest.mark.parametrize("i0, side, phase", SCENARIOS)
+def test_post_stays_on_the_body_through_the_contact_and_only_pushes(i0, side, phase):
+    """The post's clearance to the body (recomputed here from the poses with a plain segment
+    distance) is within 1 mm through every contact step and never below -1 mm; the post force is
+    >= 0 and the first contact starts on link i0's midpoint."""
+    n = 200
+    rho = op.robot_post_offset()
+    cyc = op.closed_cycle(MODEL, TRAVELLING, i0, side, phase, n_steps=n)
+    assert cyc.contact_fraction > 0.05
+    starts = op.link_starts(MODEL)
+    assert cyc.s[0] == pytest.approx(starts[i0 - 1] + 0.5 * MODEL.chain.link_lengths[i0 - 1])
+    gaps = np.empty(n + 1)
+    for k in range(n + 1):
         r = joint_angles(MODEL.basis, TRAVELLING.position(np.array([cyc.t[k]]))[0])
-        head, tail = link_segments(MODEL.chain, r, "com-mean", poses[k])
-        assert _segment_distance(cyc.post, head, tail) < 1e-3
+        head, tail = link_segments(MODEL.chain, r, "com-mean", cyc.centroid[k])
+        gaps[k] = _segment_distance(cyc.post, head, tail) - rho
+    np.testing.assert_allclose(gaps, cyc.gap, atol=1e-12)
+    before = np.nonzero(cyc.in_contact)[0]  # the states at the start and end of each contact step
+    assert np.abs(gaps[np.concatenate([before, before + 1])]).max() < 1e-3
+    assert gaps.min() > -1e-3
+    assert np.all(cyc.reaction >= 0.0) and cyc.reaction.shape == (cyc.s.size - 1, 2)
 
 
-def test_the_contact_force_is_compressive_throughout_the_contact():
-    for side, sign in (("left", 1.0), ("right", -1.0)):
-        cyc = op.closed_cycle(MODEL, TRAVELLING, 2, side, 0.25 if side == "left" else 0.75, n_steps=100)
-        assert cyc.contact_fraction > 0.3
-        assert np.all(sign * cyc.reaction < 0.0)
+def test_the_contact_step_is_the_conic_minimiser_of_the_dissipated_power():
+    """At a contact state the model's velocity (regularised Coulomb, Newton over the active
+    sets) is the minimiser of the dissipated power sum mu l_e |v_e| subject to the post's
+    constraint, found by a conic solver (cvxpy with Clarabel, exact Coulomb): equal to the
+    regularisation's order, and closer for a smaller eps."""
+    cvxpy = pytest.importorskip("cvxpy")
+    cyc = op.closed_cycle(MODEL, TRAVELLING, 2, "left", 0.25, n_steps=200)
+    k = int(np.nonzero(cyc.in_contact)[0][40])
+    t = np.array([cyc.t[k]])
+    r = joint_angles(MODEL.basis, TRAVELLING.position(t))
+    rd = TRAVELLING.velocity(t) @ MODEL.basis.T
+    shapes = op._Shapes(r, rd, *link_segments(MODEL.chain, r, "com-mean"),
+                        link_poses(MODEL.chain, r, "com-mean").angle)
+    rho = op.robot_post_offset()
+    feet = op._feet(shapes, 0, cyc.centroid[k], cyc.post, rho, 1.0, op.link_starts(MODEL),
+                    MODEL.chain.link_lengths)
+    rate = op._gap_rate(feet.gap, 0.01)
+    near = np.nonzero(np.isfinite(rate))[0]
+    body = MODEL.chain.body_length
+    scale = np.array([body, body, body * body]) * float(np.max(MODEL.ground.coefficients))
+    errors = []
+    for eps in (1e-4, 1e-5):
+        ground = dataclasses.replace(MODEL.ground, eps=eps)
+        terms = GroundTerms(MODEL.chain, ground, r[0], rd[0], "com-mean")
+        xi, force = op._contact_velocity(terms, feet, rate, np.zeros(3), (), scale)
+        j, b = op._rows(terms, feet, near)
+        x = cvxpy.Variable(3)
+        mu = float(MODEL.ground.coefficients[0])
+        v = [terms.g[e] @ x + terms.h[e] for e in range(terms.length.size)]
+        cost = sum(mu * terms.length[e] * cvxpy.norm(v[e]) for e in range(terms.length.size))
+        cvxpy.Problem(cvxpy.Minimize(cost), [j @ x + b + rate[near] >= 0]).solve(
+            solver="CLARABEL", tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12
+        )
+        ref = np.asarray(x.value)
+        errors.append(float(np.abs(xi - ref).max()))
+        assert force.max() > 0.0  # the post pushes in this state
+    vel = float(np.abs(ref[:2]).max())
+    assert errors[0] < 1e-2 * vel, errors
+    assert errors[1] < errors[0], errors
 
 
 def test_left_and_right_posts_are_mirror_images_half_a_cycle_apart():
@@ -99,27 +103,17 @@ def test_left_and_right_posts_are_mirror_images_half_a_cycle_apart():
     assert left.turn_rad == pytest.approx(-right.turn_rad, abs=1e-9)
 
 
-def test_a_post_that_is_not_pressed_leaves_the_free_cycle():
-    cyc = op.closed_cycle(MODEL, TRAVELLING, 1, "left", 0.0, n_steps=100)
-    assert cyc.contact_fraction == 0.0 and cyc.end == "released"
-    free = reconstruct(MODEL, TRAVELLING, 100).displacement
-    np.testing.assert_allclose(cyc.centroid[-1], free, atol=1e-12)
-    # started at another phase the free cycle is the same motion seen from another frame
-    shifted = GaitPath(
-        lambda t: TRAVELLING.position(np.asarray(t) + 0.5 * math.pi),
-        lambda t: TRAVELLING.velocity(np.asarray(t) + 0.5 * math.pi),
-    )
-    late = op.closed_cycle(MODEL, TRAVELLING, 1, "left", 0.25 + 0.5, n_steps=100)
-    if late.contact_fraction == 0.0:
-        ref = reconstruct(
-            MODEL,
-            GaitPath(
-                lambda t: shifted.position(np.asarray(t) + math.pi),
-                lambda t: shifted.velocity(np.asarray(t) + math.pi),
-            ),
-            100,
-        ).displacement
-        np.testing.assert_allclose(late.centroid[-1], ref, atol=1e-9)
+@pytest.mark.parametrize("i0, side, phase", [(2, "left", 0.75), (2, "right", 0.25), (4, "right", 0.75)])
+def test_a_post_that_is_not_pressed_leaves_the_free_cycle(i0, side, phase):
+    """A post the body moves away from at once (and never meets again) leaves the free cycle:
+    the engine's exact integration of the gait started at that phase."""
+    cyc = op.closed_cycle(MODEL, TRAVELLING, i0, side, phase, n_steps=100)
+    assert cyc.contact_fraction == 0.0 and cyc.end == "released" and cyc.s.size == 1
+    t0 = 2 * math.pi * phase
+    late = GaitPath(lambda t: TRAVELLING.position(np.asarray(t) + t0),
+                    lambda t: TRAVELLING.velocity(np.asarray(t) + t0))
+    np.testing.assert_allclose(cyc.centroid[-1], reconstruct(MODEL, late, 100).displacement, atol=1e-9)
+    assert cyc.gap.min() > 0.0 or cyc.gap[1:].min() > 0.0
 
 
 def test_contact_ends_at_the_tips_or_by_release():

@@ -62,14 +62,16 @@ def test_bad_refinement_input_is_a_clear_error():
 
 def _best_over_phases(path: GaitPath, phases: int) -> float:
     """Best objective over the contact phases, by the refinement's rule (the project's post on the
-    robot; a contact held at a joint is not admitted)."""
+    robot; a phase at which the body jams on the post is not a candidate)."""
     best = -math.inf
     for k in range(phases):
-        cyc = closed_cycle(
-            MODEL, path, 1, "left", k / phases, n_steps=rf.FINAL_STEPS, offset=robot_post_offset()
-        )
-        if not cyc.joint_steps:
-            best = max(best, rf.score(cyc))
+        try:
+            cyc = closed_cycle(
+                MODEL, path, 1, "left", k / phases, n_steps=rf.FINAL_STEPS, offset=robot_post_offset()
+            )
+        except CycleError:
+            continue  # jammed at this phase: not a candidate
+        best = max(best, rf.score(cyc))
     return best
 
 
@@ -98,3 +100,27 @@ def test_refined_gait_beats_each_template_at_its_best_contact_phase():
         assert isinstance(shape, TemplateShape)
         best = _best_over_phases(GaitPath.ellipse(shape.amplitude, shape.phi, shape.theta), 2 * rf.PHASES)
         assert ref["score"] >= best, (name, best, ref["score"])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("i0", [1, 2, 3])
+def test_committed_refined_gait_beats_each_template_at_its_best_contact_phase(i0):
+    """config/gaits/optimized.yaml's refined gait for a left post on link i0 scores at least as
+    well as each library template at the template's best of 16 contact phases (twice the
+    optimizer's grid), in the same one-post scenario and objective."""
+    gait = find_gait(f"refined_link{i0}_left")
+    p = gait.prediction
+    assert p is not None and p["i0"] == i0
+    ours = p["forward_bl"] - rf.PENALTY_PER_RAD * max(0.0, abs(p["turn_rad"]) - rf.MAX_TURN_RAD)
+    for name in ("travelling_wave", "standing_wave", "sparse_ellipse"):
+        shape = find_gait(name).shape
+        assert isinstance(shape, TemplateShape)
+        path = GaitPath.ellipse(shape.amplitude, shape.phi, shape.theta)
+        best = -math.inf
+        for k in range(2 * rf.PHASES):
+            try:
+                cyc = closed_cycle(MODEL, path, i0, "left", k / (2 * rf.PHASES), n_steps=rf.FINAL_STEPS)
+            except CycleError:
+                continue  # jammed at this phase: not a candidate
+            best = max(best, rf.score(cyc))
+        assert ours >= best, (name, best, ours)

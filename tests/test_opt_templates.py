@@ -120,3 +120,24 @@ def test_effective_paths_keep_exactly_the_starts_above_threshold():
         assert np.all(path[:, 1] == path[0, 1])
         assert path[-1, 0] == pytest.approx(1.0)
         assert pytest.approx(value) == 1 - path[0, 0]
+
+
+def test_moment_ellipse_is_the_ellipse_and_defined_for_a_standing_wave():
+    """The moment ellipse of an ellipse sampled uniformly in phase is that ellipse (the direct
+    least-squares fit agrees); a standing wave's segment has flatness 0 where the conic fit fails."""
+    import math
+
+    from oal_gait.mechanics.reconstruction import GaitPath
+    from oal_gait.obstacles.templates import TemplateError, fit_ellipse, moment_ellipse
+
+    pts = GaitPath.ellipse(0.8, 0.5, 0.7).samples(200)  # uniform in phase, no repeat
+    m, f = moment_ellipse(pts), fit_ellipse(pts)
+    assert m.flatness == pytest.approx(f.flatness, abs=1e-9)
+    assert m.orientation_rad == pytest.approx(f.orientation_rad, abs=1e-9)
+    assert m.long_axis == pytest.approx(f.long_axis, rel=1e-9)
+    seg = GaitPath.ellipse(0.8, 0.0, 0.7).samples(200)
+    ms = moment_ellipse(seg)
+    assert ms.flatness == pytest.approx(0.0, abs=1e-7) and ms.orientation_rad == pytest.approx(0.7)
+    with pytest.raises(TemplateError, match="collinear"):
+        fit_ellipse(seg)
+    assert math.isfinite(ms.long_axis)

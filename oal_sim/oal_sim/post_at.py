@@ -4,15 +4,17 @@ The scenario of the paper's single-obstacle model (Sec. "Modeling interaction wi
 obstacle"): the body starts in the gait's shape at phase PHASE (no ramp), its body frame
 at the world origin heading +x, and one post of radius R touches link I0 (1 = head) at the
 link's midpoint on its SIDE (left = +y of the link), clearance exactly 0. PHASE defaults to
-the contact phase of the gait: optimized lattice gaits (config/gaits/optimized.yaml) start
-their contact stroke at phase 0 (the table's first sample is the start of the lattice path,
-the return stroke closes the cycle), and no gait stores another, so the default is 0.
+the contact phase stored with the gait (the ``prediction`` of the optimized gaits in
+config/gaits/optimized.yaml: the refined gaits' designed phase, 0 for the lattice tables,
+whose first sample starts the contact stroke), else 0.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -65,9 +67,12 @@ def parse_post_at(spec: str, n_links: int) -> PostAt:
     return PostAt(link, side, phase)
 
 
-def contact_phase(post: PostAt) -> float:
-    """The phase of the scenario: the given one, else the gait's contact phase (module doc: 0)."""
-    return 0.0 if post.phase is None else post.phase
+def contact_phase(post: PostAt, prediction: Mapping[str, Any] | None = None) -> float:
+    """The phase of the scenario: the given one, else the gait's stored contact phase, else 0."""
+    if post.phase is not None:
+        return post.phase
+    stored = (prediction or {}).get("contact_phase")
+    return float(stored) % 1.0 if stored is not None else 0.0
 
 
 def post_at_arena(

@@ -168,6 +168,21 @@ def ground_wrench(
     return w.reshape(batch + (3,)), dw.reshape(batch + (3, 3))
 
 
+@dataclass(frozen=True)
+class LinkRows:
+    """Per-link velocity terms of one shape (L,) each: the link midpoint moves with (a, b)
+    along its (tangent, normal) axes and the link turns at omega when xi = 0; per unit xi the
+    midpoint adds (c, s, alpha) . xi along the tangent and (-s, c, beta) . xi along the normal."""
+
+    c: np.ndarray
+    s: np.ndarray
+    alpha: np.ndarray
+    beta: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    omega: np.ndarray
+
+
 class GroundTerms:
     """The ground wrench W(xi) and dW/dxi at one shape r and joint rate rdot, cached for repeated xi.
 
@@ -193,9 +208,33 @@ class GroundTerms:
                 f"got {r.shape} and {rdot.shape}"
             )
         t, _ = _element_terms(chain, r[None], rdot[None], frame)
+        self._fill(chain, ground, t, 0)
+
+    @classmethod
+    def many(
+        cls, chain: Chain, ground: GroundModel, r: np.ndarray, rdot: np.ndarray,
+        frame: str | FrameSpec = "com-mean",
+    ) -> list[GroundTerms]:
+        """The terms of N shapes r, rdot (N, J) at once (one batched kinematics)."""
+        r = check_joint_angles(chain, r)
+        rdot = check_joint_angles(chain, rdot, "joint velocities")
+        if r.ndim != 2 or rdot.shape != r.shape:
+            raise ValueError(f"GroundTerms.many takes (N, {chain.n_joints}) shapes and rates, got {r.shape}, "
+                             f"{rdot.shape}")
+        t, _ = _element_terms(chain, r, rdot, frame)
+        out = []
+        for i in range(r.shape[0]):
+            terms = cls.__new__(cls)
+            terms._fill(chain, ground, t, i)
+            out.append(terms)
+        return out
+
+    def _fill(self, chain: Chain, ground: GroundModel, t: _Terms, i: int) -> None:
+        self.links = LinkRows(t.c[:, i], t.s[:, i], t.alpha[:, i], t.beta[:, i], t.h[0, :, i], t.h[1, :, i],
+                              t.h[2, :, i])
         m = chain.elements_per_link
-        c, s, al, be = (np.repeat(x[:, 0], m) for x in (t.c, t.s, t.alpha, t.beta))
-        a, b, om = (np.repeat(x[:, 0], m) for x in t.h)
+        c, s, al, be = (np.repeat(x[:, i], m) for x in (t.c, t.s, t.alpha, t.beta))
+        a, b, om = (np.repeat(x[:, i], m) for x in t.h)
         d = t.offsets.reshape(-1)
         self.gt = np.stack([c, s, al], axis=-1)  # (E, 3): tangential row of G_e
         self.gn = np.stack([-s, c, be + d], axis=-1)  # (E, 3): normal row of G_e

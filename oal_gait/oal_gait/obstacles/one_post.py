@@ -1,9 +1,19 @@
-"""One fixed post in the world with a contact point that slides along the body, and the
-closed-cycle objective (issue 13). Model, integration and rules: docs/gait_design.md.
+"""One fixed round post in the world touching a body of width, and the closed-cycle objective
+(issue 13). Model, integration and rules: docs/gait_design.md.
+
+The body is the chain of links as capsules (half width w/2) and the post a disc of radius R;
+the post stays where it is in the world. The material contact point is the foot of the post
+on the body's midline: it slides along a link, rolls over a joint or a tip (the capsule's
+round end) and can pass to the next link; a post wedged on the inner side of a bend touches
+two links at once. The contact is frictionless and unilateral: the post pushes (force >= 0)
+and the body may leave it, decided by the force balance with the contact, not by a rule.
 """
 
 from __future__ import annotations
 
+import copy
+import dataclasses
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -13,20 +23,23 @@ from oal_description.arena import load_arena
 from oal_description.chain import closest_on_segments, link_poses, link_segments
 from oal_description.modes import joint_angles
 from oal_description.robot import load_robot
-from oal_gait.mechanics.balance import BalanceError, solve_body_velocity
+from oal_gait.mechanics.balance import BalanceError, GroundTerms, solve_body_velocity
 from oal_gait.mechanics.connection import Model
-from oal_gait.mechanics.reconstruction import TWO_PI, GaitPath, magnus_poses, se2_compose
+from oal_gait.mechanics.reconstruction import TWO_PI, GaitPath, gauss_nodes, se2_compose, se2_exp
+from oal_gait.mechanics.reconstruction import magnus_poses as _magnus
+from oal_gait.mechanics.rft import CoulombFriction
 from oal_gait.obstacles.post_model import check_side, contact_frame
 
 #: The turning rule of the closed-cycle objective (rad per cycle).
 MAX_TURN_RAD = 0.1
 
-#: Steps per Picard window of the contact phase.
-WINDOW = 16
-
-_SQ3 = math.sqrt(3.0)
-_GAUSS_C = np.array([0.5 - _SQ3 / 6.0, 0.5 + _SQ3 / 6.0])
-_GAUSS_A = np.array([[0.25, 0.25 - _SQ3 / 6.0], [0.25 + _SQ3 / 6.0, 0.25]])
+#: Normalised residual of the constrained force balance (forces / (body length x friction)).
+BALANCE_TOL = 1e-10
+_NEWTON_ITER = 40
+#: Residual accepted where the line search finds no descent left (the objective's rounding floor).
+STALL_TOL = 1e-8
+#: Feet within this clearance (m) of the post take part in a contact step's constraint.
+NEAR_M = 0.01
 
 
 class CycleError(ValueError):
@@ -41,16 +54,18 @@ class ClosedCycle:
     lateral_bl: float
     turn_rad: float
     contact_phase: float
-    contact_fraction: float  # all contact phases of the cycle (the body can meet the post again)
+    contact_fraction: float  # all contact steps of the cycle (the body can meet the post again)
     end: str  # why the first contact ended: "released", "head tip", "tail tip" or "cycle end"
     i0: int
     side: str
     t: np.ndarray  # (n + 1,) gait phases (rad) of the step ends, from the contact start
     centroid: np.ndarray  # (n + 1, 3) world poses of the com-mean frame (identity at start)
-    s: np.ndarray  # (m + 1,) contact arc length (m) at the step ends of the first contact phase
-    reaction: np.ndarray  # (m, 2) post force along the contact link's normal at its Gauss nodes
-    post: np.ndarray  # (2,) world position of the post
-    joint_steps: int = 0  # steps with the contact held at a joint (the model's roughest part)
+    s: np.ndarray  # (m + 1,) arc length (m, from the head tip) of the foot through the first contact
+    reaction: np.ndarray  # (m, 2) post force (>= 0, ground-force units) at the two stages of its steps
+    post: np.ndarray  # (2,) world position of the post's centre
+    gap: np.ndarray  # (n + 1,) clearance (m) between post and body at the step ends
+    in_contact: np.ndarray  # (n,) steps with a post force
+    joint_steps: int = 0  # contact steps with the foot at a joint (rolling over it) or wedged on two links
 
     @property
     def admissible(self) -> bool:
@@ -83,76 +98,284 @@ def locate(model: Model, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return k, 0.5 * lengths[k] - (s - starts[k])
 
 
-def contact_point(model: Model, w: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Position (..., 2) in the com-mean frame of the midline point at arc length s, and the
-    angle (...,) in that frame of the link carrying it."""
-    k, d = locate(model, s)
-    p = link_poses(model.chain, joint_angles(model.basis, w), "com-mean")
-
-    def take(a: np.ndarray) -> np.ndarray:
-        return np.take_along_axis(a, k[..., None], axis=-1)[..., 0]
-
-    ang = take(p.angle)
-    return np.stack([take(p.x) + d * np.cos(ang), take(p.y) + d * np.sin(ang)], axis=-1), ang
-
-
-def _solve_sliding(model: Model, w: np.ndarray, wd: np.ndarray, link: int, d: np.ndarray,
-                   xi0: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Contact on link ``link`` (0-based) at offsets d: velocity (B, 3) of the contact frame, the
-    post's force along the link normal (B,) and convergence flags (B,)."""
-    sol = solve_body_velocity(model.chain, model.ground, joint_angles(model.basis, w), wd @ model.basis.T,
-                              f"link:{link + 1}", ("y",), xi0=xi0, offset=d, strict=False, max_iter=20)
-    assert sol.converged is not None
-    return sol.xi, sol.reaction[:, 0], sol.converged
-
-
-def _solve_pinned(model: Model, w: np.ndarray, wd: np.ndarray, link: int, sign: float
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Contact at the joint at the tail end of link ``link`` (0-based): the joint point held in
-    the plane. Returns the velocity (B, 3) of link ``link``'s frame moved to the joint, the
-    coefficients (B, 2) of the post's force on the cone of the two links' pushing normals
-    (both >= 0: the frictionless post can produce it), and convergence flags."""
-    r = joint_angles(model.basis, w)
-    half = 0.5 * float(model.chain.link_lengths[link])
-    sol = solve_body_velocity(
-        model.chain,
-        model.ground,
-        r,
-        wd @ model.basis.T,
-        f"link:{link + 1}",
-        ("x", "y"),
-        offset=np.asarray(-half),
-        strict=False,
-        max_iter=20,
-    )
-    assert sol.converged is not None
-    rel = r[:, link]  # angle of the next link relative to this one
-    # pushing normals (away from the post), in this link's axes: -sign n_k, -sign n_{k+1}
-    n1 = np.broadcast_to(np.array([0.0, -sign]), (w.shape[0], 2))
-    n2 = np.stack([sign * np.sin(rel), -sign * np.cos(rel)], axis=-1)
-    det = n1[:, 0] * n2[:, 1] - n1[:, 1] * n2[:, 0]
-    f = sol.reaction
-    safe = np.where(np.abs(det) > 1e-9, det, 1.0)
-    alpha = (f[:, 0] * n2[:, 1] - f[:, 1] * n2[:, 0]) / safe
-    beta = (n1[:, 0] * f[:, 1] - n1[:, 1] * f[:, 0]) / safe
-    straight = np.abs(det) <= 1e-9  # parallel normals: the cone is a ray
-    along = -sign * f[:, 1] / 2.0
-    alpha, beta = np.where(straight, along, alpha), np.where(straight, along, beta)
-    return sol.xi, np.stack([alpha, beta], axis=-1), sol.converged
-
-
-def _link_angle_rate(model: Model, wd: np.ndarray, k: np.ndarray) -> np.ndarray:
-    """Rate of the angle of link k in the com-mean frame (linear in the joint angles)."""
-    zero = link_poses(model.chain, np.zeros(model.chain.n_joints), "com-mean").angle
-    rate = link_poses(model.chain, wd @ model.basis.T, "com-mean").angle - zero
-    return np.take_along_axis(rate, k[:, None], axis=-1)[:, 0]
-
-
 def check_phase(contact_phase: float) -> float:
     p = float(contact_phase)
     if not (math.isfinite(p) and 0.0 <= p < 1.0):
         raise CycleError(f"contact phase must be a fraction of the cycle in [0, 1), got {contact_phase!r}")
     return p
+
+
+@dataclass(frozen=True)
+class _Shapes:
+    """Joint angles, rates and link geometry (com-mean frame) at a set of gait phases."""
+
+    r: np.ndarray  # (N, J)
+    rd: np.ndarray  # (N, J) per unit phase
+    head: np.ndarray  # (N, L, 2)
+    tail: np.ndarray  # (N, L, 2)
+    angle: np.ndarray  # (N, L) link angles (x axis toward the head)
+
+    @staticmethod
+    def at(model: Model, path: GaitPath, t: np.ndarray) -> _Shapes:
+        r = joint_angles(model.basis, np.asarray(path.position(t)))
+        rd = np.asarray(path.velocity(t)) @ model.basis.T
+        head, tail = link_segments(model.chain, r, "com-mean")
+        return _Shapes(r, rd, head, tail, link_poses(model.chain, r, "com-mean").angle)
+
+
+@dataclass(frozen=True)
+class _Feet:
+    """The post against every link at one state: feet, clearances and normals (link axes)."""
+
+    gap: np.ndarray  # (L,) clearance of the post to the link's capsule (m); inf: foot at a joint owned
+    link: np.ndarray  # (L,) 0-based link (every link, in order)
+    d: np.ndarray  # (K,) foot offset from the link midpoint toward the head (m)
+    s: np.ndarray  # (K,) foot arc length from the head tip (m)
+    normal: np.ndarray  # (K, 2) unit normal post -> body, in the link's (tangent, normal) axes
+    vertex: np.ndarray  # (K,) the foot is an end of its link (a joint or a tip)
+
+
+def _feet(shapes: _Shapes, i: int, g: np.ndarray, post: np.ndarray, rho: float, sign: float,
+          starts: np.ndarray, lengths: np.ndarray) -> _Feet:
+    """The post's foot on every link at shape i with the com-mean frame at world pose g.
+
+    A joint is one point of two links: it is the head end of the tail-side link, and the
+    head-side link whose foot is that joint gets an infinite clearance (not a second contact)."""
+    c, s = math.cos(float(g[2])), math.sin(float(g[2]))
+    rel = post - g[:2]
+    p = np.array([c * rel[0] + s * rel[1], -s * rel[0] + c * rel[1]])  # post in the body frame
+    head, tail = shapes.head[i], shapes.tail[i]
+    t, q = closest_on_segments(p[None, :], head, tail)
+    t, q = t[:, 0], q[:, 0, :]
+    v = q - p[None, :]
+    dist = np.hypot(v[:, 0], v[:, 1])
+    ang = shapes.angle[i]
+    ca, sa = np.cos(ang), np.sin(ang)
+    # a post centre on the midline itself: the normal of the post's side (does not happen for rho > 0)
+    nb = np.where(dist[:, None] > 1e-12, v / np.maximum(dist, 1e-300)[:, None],
+                  -sign * np.stack([-sa, ca], axis=-1))
+    nl = np.stack([ca * nb[:, 0] + sa * nb[:, 1], -sa * nb[:, 0] + ca * nb[:, 1]], axis=-1)
+    owned = np.ones(t.size, dtype=bool)
+    owned[:-1] = t[:-1] < 1.0 - 1e-12
+    k = np.arange(t.size)
+    return _Feet(
+        gap=np.where(owned, dist - rho, np.inf),
+        link=k,
+        d=(0.5 - t) * lengths,
+        s=starts[k] + t * lengths,
+        normal=nl,
+        vertex=(t <= 1e-12) | (t >= 1.0 - 1e-12),
+    )
+
+
+def _rows(terms: GroundTerms, feet: _Feet, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Normal velocity of the feet idx: u = J xi + b (J (k, 3), b (k,), per unit phase)."""
+    lk = terms.links
+    k, d = feet.link[idx], feet.d[idx]
+    gt = np.stack([lk.c[k], lk.s[k], lk.alpha[k]], axis=-1)
+    gn = np.stack([-lk.s[k], lk.c[k], lk.beta[k] + d], axis=-1)
+    nt, nn = feet.normal[idx, 0], feet.normal[idx, 1]
+    j = nt[:, None] * gt + nn[:, None] * gn
+    b = nt * lk.a[k] + nn * (lk.b[k] + d * lk.omega[k])
+    return j, b
+
+
+def _kkt_newton(terms: GroundTerms, j: np.ndarray, c: np.ndarray, xi: np.ndarray, scale: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Solve W(xi) + J^T lam = 0, J xi + c = 0; returns xi, lam, converged.
+
+    Damped Newton; where it stalls on the friction's kinks (an element near rest, regularised
+    over eps) it is restarted on a continuation eps x 100, x 10, x 1, each from the last."""
+    g = terms.ground
+    if isinstance(g, CoulombFriction) and g.mu_t == g.mu_n:
+        return _min_dissipation(terms, j, c, xi, scale)
+    xi1, lam, ok = _kkt_newton_once(terms, j, c, xi, scale)
+    if ok or not isinstance(terms.ground, CoulombFriction):
+        return xi1, lam, ok
+    x = _viscous_kkt(terms, j, c)
+    xi1, lam, ok = _kkt_newton_once(terms, j, c, x, scale)
+    if ok:
+        return xi1, lam, ok
+    eps = terms.ground.eps
+    staged = copy.copy(terms)
+    for factor in (100.0, 10.0, 1.0):
+        staged.ground = dataclasses.replace(terms.ground, eps=eps * factor)
+        x, lam, ok = _kkt_newton_once(staged, j, c, x, scale)
+    return x, lam, ok
+
+
+def _min_dissipation(terms: GroundTerms, j: np.ndarray, c: np.ndarray, xi: np.ndarray, scale: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Isotropic ground: W = -grad R with R = sum mu l_e sqrt(|v_e|^2 + eps^2), so the balance on
+    J xi + c = 0 is the minimiser of the convex R there: Newton in the constraint's null space
+    with an Armijo line search on R (always descends), then lam from J^T lam = -W."""
+    k = j.shape[0]
+    g = terms.ground
+    assert isinstance(g, CoulombFriction)
+    wl = g.mu_t * terms.length
+    eps2 = g.eps * g.eps
+
+    def dissipation(x: np.ndarray) -> float:
+        v = terms.g @ x + terms.h
+        return float(wl @ np.sqrt(np.einsum("ek,ek->e", v, v) + eps2))
+
+    if k:
+        u, sv, vt = np.linalg.svd(j)
+        if sv[-1] <= 1e-12 * max(sv[0], 1e-300):
+            return xi, np.zeros(k), False
+        null = vt[k:].T  # (3, 3 - k)
+        xi = xi - j.T @ np.linalg.solve(j @ j.T, j @ xi + c)
+    else:
+        null = np.eye(3)
+    r = dissipation(xi)
+    stalls = 0
+    lam, res = np.zeros(k), np.full(3, np.inf)
+    for _ in range(_NEWTON_ITER):
+        w, dw = terms.wrench(xi)
+        grad = -null.T @ w
+        lam = np.linalg.lstsq(j.T, -w, rcond=None)[0] if k else np.zeros(0)
+        res = w + j.T @ lam
+        if float(np.max(np.abs(res / scale))) <= BALANCE_TOL:
+            return xi, lam, True
+        if null.shape[1] == 0:
+            return xi, lam, False
+        hess = -null.T @ dw @ null
+        try:
+            dz = -np.linalg.solve(hess, grad)
+        except np.linalg.LinAlgError:
+            return xi, lam, False
+        slope = float(grad @ dz)
+        if -slope <= 1e-12 * r:  # decrement near R's rounding level: full Newton steps, R cannot judge them
+            stalls += 1
+            if stalls > 6:
+                break
+            xi = xi + null @ dz
+            r = dissipation(xi)
+            continue
+        if slope >= 0.0:  # not a descent direction (rounding): steepest descent
+            dz, slope = -grad, -float(grad @ grad)
+        a = 1.0
+        while True:
+            xn = xi + a * (null @ dz)
+            rn = dissipation(xn)
+            if rn <= r + 1e-4 * a * slope or a < 1e-10:
+                break
+            a *= 0.5
+        if a < 1e-10 and rn > r:  # no descent left at rounding level
+            break
+        xi, r = xn, rn
+    return xi, lam, float(np.max(np.abs(res / scale))) <= STALL_TOL
+
+
+def _viscous_kkt(terms: GroundTerms, j: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Body velocity of the same constrained balance on linear drag of the same coefficients."""
+    lg = (terms.length[:, None] * terms.ground.coefficients)[:, :, None] * terms.g
+    kmat = -np.einsum("eki,ekj->ij", terms.g, lg)
+    f = -np.einsum("eki,ek->i", lg, terms.h)
+    k = j.shape[0]
+    kk = np.zeros((3 + k, 3 + k))
+    kk[:3, :3], kk[:3, 3:], kk[3:, :3] = kmat, j.T, j
+    try:
+        return np.asarray(np.linalg.solve(kk, -np.concatenate([f, c]))[:3])
+    except np.linalg.LinAlgError:
+        return terms.viscous_guess()
+
+
+def _kkt_newton_once(terms: GroundTerms, j: np.ndarray, c: np.ndarray, xi: np.ndarray, scale: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray, bool]:
+    k = j.shape[0]
+    vs = float(scale[0] / scale[2])  # a velocity scale (m per unit phase) for the constraint rows
+    norm = np.concatenate([scale, np.full(k, vs)])
+    lam = np.zeros(k)
+
+    def resid(x: np.ndarray, la: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        w, dw = terms.wrench(x)
+        return np.concatenate([w + j.T @ la, j @ x + c]), dw
+
+    r, dw = resid(xi, lam)
+    for _ in range(_NEWTON_ITER):
+        if float(np.max(np.abs(r / norm))) <= BALANCE_TOL:
+            return xi, lam, True
+        kk = np.zeros((3 + k, 3 + k))
+        kk[:3, :3], kk[:3, 3:], kk[3:, :3] = dw, j.T, j
+        try:
+            step = np.linalg.solve(kk, -r)
+        except np.linalg.LinAlgError:
+            return xi, lam, False
+        a, base = 1.0, float(np.linalg.norm(r / norm))
+        while True:
+            xn, ln = xi + a * step[:3], lam + a * step[3:]
+            rn, dwn = resid(xn, ln)
+            if float(np.linalg.norm(rn / norm)) < (1.0 - 1e-4 * a) * base or a < 1e-6:
+                break
+            a *= 0.5
+        xi, lam, r, dw = xn, ln, rn, dwn
+    return xi, lam, False
+
+
+def _contact_velocity(terms: GroundTerms, feet: _Feet, gap_rate: np.ndarray, xi0: np.ndarray,
+                      prev: tuple[int, ...], scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Body velocity and post forces (K,) of the balance with the unilateral post constraints
+    J xi + b + gap_rate >= 0, lam >= 0, complementary: the unique KKT point of the convex
+    (regularised) dissipation with the post, found over the active sets."""
+    cand = np.nonzero(gap_rate < np.inf)[0]
+    j, b = _rows(terms, feet, cand)
+    c = b + gap_rate[cand]
+    n = cand.size
+    vs = float(scale[0] / scale[2])
+    tried: list[tuple[int, ...]] = []
+    order: list[tuple[int, ...]] = [tuple(i for i in range(n) if cand[i] in prev)] if prev else []
+    for size in range(n + 1):
+        order.extend(itertools.combinations(range(n), size))
+    fallback: tuple[float, np.ndarray, np.ndarray] | None = None
+    for act in order:
+        if act in tried:
+            continue
+        tried.append(act)
+        sel = np.array(act, dtype=int)
+        xi, lam, ok = _kkt_newton(terms, j[sel], c[sel], xi0.copy(), scale)
+        if not ok:
+            continue
+        viol = max(0.0, float(-(j @ xi + c).min()) / vs if n else 0.0,
+                   float(-lam.min()) / scale[0] if lam.size else 0.0)
+        force = np.zeros(feet.gap.size)
+        force[cand[sel]] = np.maximum(lam, 0.0)
+        if viol <= 1e-9:
+            return xi, force
+        if fallback is None or viol < fallback[0]:
+            fallback = (viol, xi, force)
+    worst = "no active set converged" if fallback is None else f"least violation {fallback[0]:.2e}"
+    raise CycleError(f"the post contact has no consistent force balance ({n} contacts, {worst}): "
+                     "the body is jammed against the post")
+
+
+#: Steps whose ground terms are built together when a contact step needs them.
+TERMS_BLOCK = 16
+
+
+def _build_terms(model: Model, ends: _Shapes, mids: _Shapes, k: int, terms_end: dict[int, GroundTerms],
+                 terms_mid: dict[int, GroundTerms]) -> None:
+    """Ground terms of steps k .. k + TERMS_BLOCK (start and midpoint shapes) in one batch."""
+    b = min(k + TERMS_BLOCK, mids.r.shape[0])
+    both = GroundTerms.many(model.chain, model.ground, np.concatenate([ends.r[k:b], mids.r[k:b]]),
+                            np.concatenate([ends.rd[k:b], mids.rd[k:b]]), "com-mean")
+    for i in range(b - k):
+        terms_end[k + i], terms_mid[k + i] = both[i], both[b - k + i]
+
+
+def _gap_rate(gap: np.ndarray, tau: float) -> np.ndarray:
+    """Constraint offsets gap / tau for the feet near the post (the end-of-stage clearance >= 0);
+    feet farther than :data:`NEAR_M` cannot reach the post within a stage and are left out."""
+    return np.where(gap < NEAR_M, gap / tau, np.inf)
+
+
+def _end_of(s: float, body: float) -> str:
+    """How a contact that released with its foot at arc length s ended."""
+    if s <= 1e-9:
+        return "head tip"
+    if s >= body - 1e-9:
+        return "tail tip"
+    return "released"
 
 
 def closed_cycle(
@@ -162,313 +385,139 @@ def closed_cycle(
     side: str,
     contact_phase: float = 0.0,
     n_steps: int = 200,
-    tol: float = 1e-10,
-    max_sweeps: int = 60,
     joint_limit: float | np.ndarray | None = None,
-    offset: float = 0.0,
+    offset: float | None = None,
 ) -> ClosedCycle:
-    """The closed cycle of ``path`` with a post met by link i0's midpoint at ``contact_phase``.
+    """The closed cycle of ``path`` with a post touching link i0's midpoint at ``contact_phase``.
 
-    ``offset`` (m): distance from the midline to the post's centre while in contact (post
-    radius + half the body width; 0 = a point post on the midline).
+    ``offset`` (m): distance from the midline to the post's centre in contact, the post radius
+    plus half the body width (default: the project's post and robot, :func:`robot_post_offset`).
 
     ``joint_limit`` (rad, scalar or per joint): the path must stay within it (checked at the
     integration nodes); a path that leaves it is an error.
+
+    Steps that do not reach the post are the free motion (4th-order Magnus on the direct
+    balance at the Gauss nodes); a step that would press into the post is integrated by the
+    midpoint rule on the balance with the post's unilateral constraint (docs/gait_design.md).
     """
     sign = check_side(side)
     contact_frame(model, i0)
     phase = check_phase(contact_phase)
-    rho = float(offset)
-    if not (math.isfinite(rho) and rho >= 0.0):
+    rho = robot_post_offset() if offset is None else float(offset)
+    if not (math.isfinite(rho) and rho > 0.0):
         raise CycleError(
-            f"post offset (post radius + half body width) must be finite and >= 0 m, got {offset!r}"
+            f"post offset (post radius + half body width) must be finite and > 0 m, got {offset!r}"
         )
     if not isinstance(n_steps, int) or n_steps < 8:
         raise CycleError(f"n_steps must be an integer >= 8, got {n_steps!r}")
-    h = TWO_PI / n_steps
-    t_end = TWO_PI * phase + h * np.arange(n_steps + 1)
-    t_nodes = TWO_PI * phase + h * (np.arange(n_steps)[:, None] + _GAUSS_C[None, :])
-    w, wd = np.asarray(path.position(t_nodes)), np.asarray(path.velocity(t_nodes))
-    w_end = np.asarray(path.position(t_end))
-    if not (np.all(np.isfinite(w)) and np.all(np.isfinite(wd))):
+    nodes, h = gauss_nodes(n_steps)
+    t0 = TWO_PI * phase
+    t_end = t0 + h * np.arange(n_steps + 1)
+    w_nodes = np.asarray(path.position(t0 + nodes))
+    wd_nodes = np.asarray(path.velocity(t0 + nodes))
+    if not (np.all(np.isfinite(w_nodes)) and np.all(np.isfinite(wd_nodes))):
         raise CycleError("the gait path is not finite at every phase")
+    ends = _Shapes.at(model, path, t_end)
+    mids = _Shapes.at(model, path, t_end[:-1] + 0.5 * h)
     if joint_limit is not None:
-        peak = np.abs(joint_angles(model.basis, np.concatenate([w.reshape(-1, 2), w_end]))).max(axis=0)
+        r_all = np.concatenate([joint_angles(model.basis, w_nodes.reshape(-1, 2)), ends.r])
+        peak = np.abs(r_all).max(axis=0)
         lim = np.broadcast_to(np.asarray(joint_limit, dtype=float), peak.shape)
         bad = np.nonzero(peak > lim + 1e-9)[0]
         if bad.size:
-            j = int(bad[0])
+            jj = int(bad[0])
             raise CycleError(
-                f"the gait path leaves the joint limits: joint {j + 1} reaches {peak[j]:.4f} rad, "
-                f"limit {lim[j]:.4f} rad"
+                f"the gait path leaves the joint limits: joint {jj + 1} reaches {peak[jj]:.4f} rad, "
+                f"limit {lim[jj]:.4f} rad"
             )
-    body = float(model.chain.body_length)
-    starts = link_starts(model)
-    s0 = float(starts[i0 - 1] + 0.5 * model.chain.link_lengths[i0 - 1])
-    wn, wdn = w.reshape(-1, 2), wd.reshape(-1, 2)
+    chain, ground = model.chain, model.ground
+    terms_end: dict[int, GroundTerms] = {}
+    terms_mid: dict[int, GroundTerms] = {}
+    try:
+        r_nodes = joint_angles(model.basis, w_nodes)
+        free = solve_body_velocity(chain, ground, r_nodes, wd_nodes @ model.basis.T, "com-mean").xi
+    except BalanceError as e:
+        raise CycleError(f"the force balance failed on free ground: {e}") from None
+    free_steps = np.array([_magnus(free[k : k + 1], h)[1] for k in range(n_steps)])
+    body = float(chain.body_length)
+    starts, lengths = link_starts(model), chain.link_lengths
+    scale = np.array([body * float(np.max(ground.coefficients))] * 2
+                     + [body * body * float(np.max(ground.coefficients))])
 
-    q0, a0 = contact_point(model, w_end[0], np.array(s0))
-    post = q0 + sign * rho * np.array([-math.sin(float(a0)), math.cos(float(a0))])  # the post's centre
+    # the post touches link i0's midpoint on its side in the starting shape, frame at the origin
+    k0 = i0 - 1
+    a0 = float(ends.angle[0, k0])
+    mid0 = 0.5 * (ends.head[0, k0] + ends.tail[0, k0])
+    post = mid0 + sign * rho * np.array([-math.sin(a0), math.cos(a0)])
+    start_feet = _feet(ends, 0, np.zeros(3), post, rho, sign, starts, lengths)
+    if np.any(start_feet.gap < -1e-9):
+        k = int(start_feet.link[np.argmin(start_feet.gap)]) + 1
+        raise CycleError(f"a post touching link {i0} on the {side} at phase {phase:g} would be "
+                         f"{-1000 * start_feet.gap.min():.1f} mm inside link {k}")
+
     cen = np.zeros((n_steps + 1, 3))
-    first: _Contact | None = None
-    m_first = 0
-    contact_steps = joint_steps = 0
-    a, s_a, sg = 0, s0, sign
-    while True:  # a contact phase from step a, then free motion until the body meets the post again
-        try:
-            con = _contact_phase(
-                model, wn[2 * a :], wdn[2 * a :], s_a, sg, h, n_steps - a, tol, max_sweeps, rho
-            )
-        except BalanceError as e:
-            raise CycleError(f"the force balance failed in the contact phase: {e}") from None
-        m = con.steps
-        if first is None:
-            first, m_first = con, m
-        contact_steps += m
-        joint_steps += int(con.held[:m].sum())
-        if m:
-            _place_contact(model, con, cen, a, post, sg, rho, h, wdn[2 * a :], w_end[a:], body)
-        b = a + m
-        if b >= n_steps:
-            break
-        try:  # free phase: the direct balance of the com-mean frame, composed onto the release pose
-            sol = solve_body_velocity(
-                model.chain,
-                model.ground,
-                joint_angles(model.basis, wn[2 * b :]),
-                wdn[2 * b :] @ model.basis.T,
-                "com-mean",
-            )
-        except BalanceError as e:
-            raise CycleError(f"the force balance failed in the free phase: {e}") from None
-        rel = magnus_poses(sol.xi.reshape(n_steps - b, 2, 3), h)
-        cen[b:] = se2_compose(np.broadcast_to(cen[b], rel.shape), rel)
-        again = _meets_post(model, cen, w_end, post, rho, b) if rho > 0 else None
-        if again is None:
-            break
-        a, s_a, sg = again
-    assert first is not None
-    g = cen[-1]
+    gap = np.full(n_steps + 1, float(start_feet.gap.min()))
+    in_contact = np.zeros(n_steps, dtype=bool)
+    s_first = [float(start_feet.s[start_feet.link == k0][0])]
+    react: list[tuple[float, float]] = []
+    first_open, end, joint_steps = True, "cycle end", 0
+    prev: tuple[int, ...] = ()
+    last_xi = free[0, 0]
+    for k in range(n_steps):
+        g = cen[k]
+        g_free = se2_compose(g, free_steps[k])
+        feet_end = _feet(ends, k + 1, g_free, post, rho, sign, starts, lengths)
+        pressed = False
+        if feet_end.gap.min() >= 0.0:  # the free motion does not reach the post: it is the motion
+            cen[k + 1], gap[k + 1], prev, last_xi = g_free, float(feet_end.gap.min()), (), free[k, 1]
+        else:  # the midpoint rule on the balance with the post's unilateral constraint
+            feet1 = _feet(ends, k, g, post, rho, sign, starts, lengths)
+            if k not in terms_end:  # the contact steps' terms, built for the next block of steps at once
+                _build_terms(model, ends, mids, k, terms_end, terms_mid)
+            terms1 = terms_end[k]
+            # stage 1 keeps the midpoint state outside the post, stage 2 the step's end (midpoint rule:
+            # the end clearance is the start's plus h times the normal velocity at the midpoint)
+            xi1, f1 = _contact_velocity(terms1, feet1, _gap_rate(feet1.gap, 0.5 * h), last_xi, prev, scale)
+            g_mid = se2_compose(g, se2_exp(0.5 * h * xi1))
+            feet2 = _feet(mids, k, g_mid, post, rho, sign, starts, lengths)
+            terms2 = terms_mid[k]
+            act1 = tuple(int(i) for i in np.nonzero(f1 > 0)[0])
+            xi2, f2 = _contact_velocity(terms2, feet2, _gap_rate(feet1.gap, h), xi1, act1, scale)
+            cen[k + 1] = se2_compose(g, se2_exp(h * xi2))
+            gap[k + 1] = float(_feet(ends, k + 1, cen[k + 1], post, rho, sign, starts, lengths).gap.min())
+            prev, last_xi = tuple(int(i) for i in np.nonzero(f2 > 0)[0]), xi2
+            pressed = bool(max(f1.max(initial=0.0), f2.max(initial=0.0)) > 0.0)
+            if pressed:
+                main = int(np.argmax(f2)) if f2.max(initial=0.0) > 0.0 else int(np.argmax(f1))
+                feet_m = feet2 if f2.max(initial=0.0) > 0.0 else feet1
+                if np.count_nonzero(f2 > 0) > 1 or (feet_m.vertex[main] and 0.0 < feet_m.s[main] < body):
+                    joint_steps += 1
+                if first_open:
+                    s_first.append(float(feet_m.s[main]))
+                    react.append((float(f1.sum()), float(f2.sum())))
+        in_contact[k] = pressed
+        if first_open and not pressed:
+            first_open = False
+            end = _end_of(s_first[-1], body) if react else "released"
+    g_last = cen[-1]
     return ClosedCycle(
-        forward_bl=float(g[0] / body),
-        lateral_bl=float(g[1] / body),
-        turn_rad=float(g[2]),
+        forward_bl=float(g_last[0] / body),
+        lateral_bl=float(g_last[1] / body),
+        turn_rad=float(g_last[2]),
         contact_phase=phase,
-        contact_fraction=contact_steps / n_steps,
-        end=first.end,
+        contact_fraction=float(in_contact.sum()) / n_steps,
+        end=end,
         i0=int(i0),
         side=side,
         t=t_end,
         centroid=cen,
-        s=first.s_step[: m_first + 1].copy(),
-        reaction=first.react.reshape(-1, 2)[:m_first].copy(),
+        s=np.asarray(s_first),
+        reaction=np.asarray(react, dtype=float).reshape(-1, 2),
         post=post,
+        gap=gap,
+        in_contact=in_contact,
         joint_steps=joint_steps,
     )
-
-
-def _place_contact(
-    model: Model,
-    con: _Contact,
-    cen: np.ndarray,
-    a: int,
-    post: np.ndarray,
-    sign: float,
-    rho: float,
-    h: float,
-    wdn: np.ndarray,
-    w_end: np.ndarray,
-    body: float,
-) -> None:
-    """Centroid poses cen[a : a + m + 1] of a contact phase from the post, s and the angle."""
-    m = con.steps
-    n = con.s_step.size - 1
-    dphi = (con.xi[: 2 * n, 2] - _link_angle_rate(model, wdn[: 2 * n], con.links[: 2 * n])).reshape(n, 2)
-    phi = cen[a, 2] + np.concatenate([[0.0], np.cumsum(0.5 * h * dphi[:m].sum(axis=1))])
-    q, ang = contact_point(model, w_end[: m + 1], np.clip(con.s_step[: m + 1], 0.0, body))
-    psi = phi + ang  # world angle of the link carrying the contact
-    mid = post[None, :] - sign * rho * np.stack([-np.sin(psi), np.cos(psi)], axis=-1)
-    for step in np.nonzero(con.held[:m])[0]:  # at a joint the joint point is held where it is
-        mid[step + 1] = mid[step]
-    c, sn = np.cos(phi), np.sin(phi)
-    cen[a : a + m + 1, 0] = mid[:, 0] - (c * q[:, 0] - sn * q[:, 1])
-    cen[a : a + m + 1, 1] = mid[:, 1] - (sn * q[:, 0] + c * q[:, 1])
-    cen[a : a + m + 1, 2] = phi
-
-
-def _meets_post(
-    model: Model, cen: np.ndarray, w_end: np.ndarray, post: np.ndarray, rho: float, b: int
-) -> tuple[int, float, float] | None:
-    """First step after b at which the moving body comes within rho of the post again (its
-    midline), with the arc length of the closest midline point and the post's side there."""
-    starts = link_starts(model)
-    lengths = model.chain.link_lengths
-    for k in range(b + 2, cen.shape[0] - 1):
-        head, tail = link_segments(model.chain, joint_angles(model.basis, w_end[k]), "com-mean", cen[k])
-        t, q = closest_on_segments(post[None, :], head, tail)
-        d = np.linalg.norm(q[:, 0, :] - post, axis=-1)
-        j = int(np.argmin(d))
-        if d[j] < rho:
-            u = head[j] - tail[j]
-            side = 1.0 if u[0] * (post[1] - q[j, 0, 1]) - u[1] * (post[0] - q[j, 0, 0]) > 0 else -1.0
-            s = float(starts[j] + t[j, 0] * lengths[j])
-            return k, min(max(s, 1e-9), float(starts[-1]) - 1e-9), side
-    return None
-
-
-@dataclass
-class _Contact:
-    """Node and step-end arrays of the contact integration (see :func:`_contact_phase`)."""
-
-    s_nodes: np.ndarray  # (n, 2)
-    s_step: np.ndarray  # (n + 1,)
-    xi: np.ndarray  # (2n, 3) velocity of the contact frame (link ``links`` moved to the contact point)
-    react: (
-        np.ndarray
-    )  # (2n,) post force along the normal (sliding) / -sign x smaller cone coefficient (joint)
-    links: np.ndarray  # (2n,) 0-based link whose frame xi is in
-    held: np.ndarray  # (n,) steps with the contact held at a joint
-    steps: int = 0  # contact steps m
-    end: str = "cycle end"
-
-
-def _contact_phase(
-    model: Model,
-    wn: np.ndarray,
-    wdn: np.ndarray,
-    s0: float,
-    sign: float,
-    h: float,
-    n_steps: int,
-    tol: float,
-    max_sweeps: int,
-    rho: float = 0.0,
-) -> _Contact:
-    """Integrate the contact from s0 until it ends.
-
-    Sliding on one link: Picard sweeps on the Gauss collocation equations of s(t) in windows
-    of :data:`WINDOW` steps (each sweep one batched solve), never across a joint: a step whose
-    end leaves the link closes the window and the contact moves to the next link (or ends at
-    a tip). If on the new link the post would slide straight back (the two links carry it
-    toward the joint from both sides), it stays at the joint: the joint point is held in the
-    plane, and contact continues there while the post's force lies in the cone of the two
-    links' normals; outside it the contact slides on along the link whose normal carries the
-    force, or ends ("released"). Locating the joint to the step costs O(h) there.
-    """
-    body = float(np.sum(model.chain.link_lengths))
-    starts = link_starts(model)
-    lengths = model.chain.link_lengths
-    n2 = 2 * n_steps
-    c = _Contact(
-        np.full((n_steps, 2), s0),
-        np.full(n_steps + 1, s0),
-        np.zeros((n2, 3)),
-        np.zeros(n2),
-        np.zeros(n2, dtype=int),
-        np.zeros(n_steps, dtype=bool),
-    )
-    conv = np.ones(n2, dtype=bool)
-    link = int(locate(model, np.array([s0]))[0][0])
-    pinned: int | None = None  # joint index (tail end of that link) while the post sits at a joint
-    pinned_before = -1  # the step at which a joint contact last ended (its frame is not a sliding one)
-    a = 0
-    while a < n_steps:
-        b = min(n_steps, a + WINDOW)
-        nodes = slice(2 * a, 2 * b)
-        if pinned is not None:
-            xi, coef, cv = _solve_pinned(model, wn[nodes], wdn[nodes], pinned, sign)
-            c.xi[nodes], c.links[nodes], conv[nodes] = xi, pinned, cv
-            c.held[a:b] = True
-            c.react[nodes] = -sign * coef.min(axis=1)
-            c.s_nodes[a:b] = c.s_step[a]
-            c.s_step[a + 1 : b + 1] = c.s_step[a]
-            ok = np.all(coef.reshape(b - a, 2, 2).min(axis=2) > 0.0, axis=1)
-            bad = np.nonzero(~ok)[0]
-            if not bad.size:
-                a = b
-                continue
-            j = int(bad[0])
-            c.held[a + j : b] = False
-            node = 2 * j + int(np.argmin(coef.reshape(b - a, 2, 2)[j].min(axis=1)))
-            first = coef[node]
-            a += j
-            if np.all(first < 0.0):
-                c.steps, c.end = a, "released"
-                return _finish(c, conv, a)
-            # slide on along the link whose normal carries the force
-            link = pinned if first[0] >= 0.0 else pinned + 1
-            pinned, pinned_before = None, a
-            continue
-        lo, hi = float(starts[link]), float(starts[link + 1])
-        # warm start from the last solved node when it was on this link (same frame family)
-        start = (
-            np.broadcast_to(c.xi[2 * a - 1], (2 * (b - a), 3)).copy()
-            if a > 0 and c.links[2 * a - 1] == link and pinned_before != a
-            else None
-        )
-        change = math.inf
-        k = e = b - a
-        for _ in range(max_sweeps):
-            d = 0.5 * lengths[link] - (np.clip(c.s_nodes[a:b].reshape(-1), lo, hi) - lo)
-            xi, react, cv = _solve_sliding(model, wn[nodes], wdn[nodes], link, d, start)
-            c.xi[nodes], c.react[nodes], conv[nodes], c.links[nodes] = xi, react, cv, link
-            start = xi
-            # the post's centre sits rho off the midline: its foot moves at xi_x - sign rho omega
-            f = (xi[:, 0] - sign * rho * xi[:, 2]).reshape(b - a, 2)
-            c.s_step[a + 1 : b + 1] = c.s_step[a] + np.cumsum(0.5 * h * f.sum(axis=1))
-            new_nodes = c.s_step[a:b, None] + h * f @ _GAUSS_A.T
-            pressed = np.all(sign * react.reshape(b - a, 2) < 0.0, axis=1)
-            k = int(np.argmin(pressed)) if not pressed.all() else b - a
-            out = (c.s_step[a + 1 : b + 1] < lo) | (c.s_step[a + 1 : b + 1] > hi)
-            e = int(np.argmax(out)) if out.any() else b - a
-            change = float(np.abs(new_nodes - c.s_nodes[a:b])[: min(k, e) + 1].max())
-            c.s_nodes[a:b] = new_nodes
-            if change <= tol:
-                break
-        else:
-            raise CycleError(
-                f"the contact phase did not converge in {max_sweeps} Picard sweeps at gait step "
-                f"{a} (last change {change:.2e} m)"
-            )
-        if k <= e and k < b - a:
-            c.steps, c.end = a + k, "released"
-            return _finish(c, conv, a + k)
-        if e == b - a:
-            a = b
-            continue
-        a += e + 1  # the step that leaves the link is kept; the contact is on the next link (or a tip)
-        s_new = float(c.s_step[a])
-        if s_new < 0.0 or s_new > body:
-            c.steps, c.end = a, "head tip" if s_new < 0.0 else "tail tip"
-            return _finish(c, conv, a)
-        forward = s_new > hi
-        nxt = link + 1 if forward else link - 1
-        if a >= n_steps:
-            link = nxt
-            break
-        probe_d = 0.5 * lengths[nxt] - (
-            np.clip(np.array([s_new]), starts[nxt], starts[nxt + 1]) - starts[nxt]
-        )
-        probe, _, _ = _solve_sliding(model, wn[2 * a : 2 * a + 1], wdn[2 * a : 2 * a + 1], nxt, probe_d, None)
-        if (probe[0, 0] - sign * rho * probe[0, 2] > 0.0) == forward:
-            link = nxt
-        else:  # carried back from both sides: the post sits at the joint
-            pinned = link if forward else nxt
-            c.s_step[a] = hi if forward else lo
-    c.steps = n_steps
-    return _finish(c, conv, n_steps)
-
-
-def _finish(c: _Contact, conv: np.ndarray, m: int) -> _Contact:
-    bad = np.nonzero(~conv[: 2 * m])[0]
-    if bad.size:
-        raise CycleError(
-            f"the force balance did not converge at {bad.size} contact-phase nodes (first at gait "
-            f"step {bad[0] // 2}); try a larger friction regularisation eps"
-        )
-    c.react[2 * m :] = 0.0
-    c.steps = m
-    return c
 
 
 def lattice_cycle(
@@ -478,7 +527,7 @@ def lattice_cycle(
     path: np.ndarray,
     n_steps: int = 400,
     joint_limit: float | np.ndarray | None = None,
-    offset: float = 0.0,
+    offset: float | None = None,
 ) -> tuple[ClosedCycle, float]:
     """The closed cycle of a lattice path (vertices (L, 2), start first) closed by the straight
     return stroke at constant shape speed, the post met at the path's start (phase 0).

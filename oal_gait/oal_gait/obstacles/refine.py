@@ -17,7 +17,7 @@ from oal_gait.gaits import paths as gaitpaths
 from oal_gait.gaits.library import TemplateShape, load_gaits
 from oal_gait.mechanics.connection import Model
 from oal_gait.mechanics.reconstruction import TWO_PI, GaitPath
-from oal_gait.obstacles.one_post import MAX_TURN_RAD, ClosedCycle, CycleError, closed_cycle
+from oal_gait.obstacles.one_post import MAX_TURN_RAD, ClosedCycle, CycleError, closed_cycle, robot_post_offset
 
 HARMONICS = 3
 PHASES = 8
@@ -165,7 +165,7 @@ def refine(
     budget_s: float = 55.0,
     max_evals: int = MAX_EVALS,
     n_steps: int = FINAL_STEPS,
-    offset: float = 0.0,
+    offset: float | None = None,
 ) -> Refined:
     """Best Fourier gait and contact phase for a post on link i0 (see module doc).
 
@@ -181,17 +181,16 @@ def refine(
         raise CycleError(f"joint limit must be finite and > 0, got {limit!r}")
     t0 = time.perf_counter()
     basis = model.basis
+    rho = robot_post_offset() if offset is None else float(offset)
     evals = 0
 
     def evaluate(g: FourierGait, phase: float) -> tuple[float, ClosedCycle | None]:
         nonlocal evals
         evals += 1
         try:
-            cyc = closed_cycle(model, g.path(), i0, side, phase % 1.0, n_steps=n_steps, offset=offset)
+            cyc = closed_cycle(model, g.path(), i0, side, phase % 1.0, n_steps=n_steps, offset=rho)
         except CycleError:
-            return -math.inf, None  # a candidate the model cannot evaluate is never chosen
-        if cyc.joint_steps:  # the post held at a joint: not checked against the simulator, not chosen
-            return -math.inf, None
+            return -math.inf, None  # a candidate the model cannot evaluate (e.g. jammed) is never chosen
         return score(cyc), cyc
 
     grid = np.arange(PHASES) / PHASES

@@ -52,6 +52,7 @@ from oal_gait.obstacles.templates import (
     closed_table,
     effective_paths,
     fit_ellipse,
+    moment_ellipse,
     template_from_fit,
     turning_sense,
 )
@@ -121,8 +122,11 @@ class Study:
 
     @property
     def post_offset(self) -> float:
-        """Post centre to midline in contact (m): the project's post on the robot, 0 for other chains."""
-        return robot_post_offset() if self.settings.links is None else 0.0
+        """Post centre to midline in contact (m): the project's post on the robot; for other chains the
+        same post radius plus half width in body lengths."""
+        if self.settings.links is None:
+            return robot_post_offset()
+        return robot_post_offset() / load_robot().body_length_m * float(self.model.chain.body_length)
 
     @property
     def theta_m(self) -> float:
@@ -232,7 +236,8 @@ class Study:
         return self._table
 
     def exact_template(self) -> tuple[Refined, EllipseFit]:
-        """The refined head-contact gait (left post) and the ellipse fitted to its samples."""
+        """The refined head-contact gait (left post) and its moment ellipse (centre and second
+    moments of the curve: defined for a standing wave's segment too)."""
         if self._refined is None:
             lim = float(robot_joint_limits(self.model.chain.n_joints).min())
             r = refine(
@@ -244,7 +249,7 @@ class Study:
                 max_evals=self.settings.refine_evals,
                 offset=self.post_offset,
             )
-            self._refined = (r, fit_ellipse(r.samples(201)[:-1]))
+            self._refined = (r, moment_ellipse(r.samples(201)[:-1]))
         return self._refined
 
     def tail_rule(self, i0: int) -> float:
@@ -731,9 +736,11 @@ def design_settings(study: Study) -> dict[str, Any]:
         "steps_per_cycle": FINAL_STEPS,
         "body_frame": "com-mean (centroid, mean link orientation)",
         "post_offset_m": study.post_offset,
-        "scenario": "one fixed frictionless round post on the given side (its centre post_offset_m from the "
-        "midline), met by link i0's midpoint at contact_phase; contact point tracked along the "
-        "body, released when the contact force would pull, met again if the body comes back",
+        "scenario": "one fixed frictionless round post touching link i0's midpoint on the given side at "
+        "contact_phase (its centre post_offset_m = post radius + half the body width from the midline); "
+        "the body as capsules, the post sliding along links, rolling over joints and tips or wedged on "
+        "two links, left when the direct balance's contact force would pull, met again if the body "
+        "comes back",
         "objective": f"centroid forward displacement per cycle (BL) - {PENALTY_PER_RAD:g} x max(0, |turn| - "
         f"{MAX_TURN_RAD:g} rad)",
         "joint_limit_rad": float(robot_joint_limits(study.model.chain.n_joints).min()),

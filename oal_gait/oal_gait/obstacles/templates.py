@@ -77,6 +77,40 @@ def fit_ellipse(points: np.ndarray) -> EllipseFit:
     return _geometric(conic, mean, scale)
 
 
+def moment_ellipse(points: np.ndarray) -> EllipseFit:
+    """The ellipse with a closed curve's centre and second moments, for (m, 2) points sampled
+    uniformly in phase over one cycle (exact for an ellipse so sampled: its covariance is
+    diag(a^2, b^2) / 2 in its axes). Defined for every curve, a segment too (flatness 0: a
+    standing wave), where the least-squares conic of :func:`fit_ellipse` is not."""
+    pts = np.asarray(points, dtype=float)
+    if pts.ndim != 2 or pts.shape[1] != 2 or pts.shape[0] < 3 or not np.all(np.isfinite(pts)):
+        raise TemplateError(
+            f"moment ellipse needs an (m >= 3, 2) array of finite points, got shape {pts.shape}"
+        )
+    mean = pts.mean(axis=0)
+    lam, vec = np.linalg.eigh(np.cov((pts - mean).T, bias=True))
+    semi = np.sqrt(2.0 * np.maximum(lam, 0.0))
+    if semi[1] == 0.0:
+        raise TemplateError("moment ellipse: all points coincide")
+    direction = vec[:, 1]
+    angle = math.atan2(direction[1], direction[0]) % math.pi
+    c, s = math.cos(angle), math.sin(angle)
+    # (u / a)^2 + (v / b)^2 = 1 in the axes, as b^2 u^2 + a^2 v^2 = a^2 b^2 (a segment: b = 0)
+    a2, b2 = float(semi[1] ** 2), float(semi[0] ** 2)
+    qa, qb, qc = b2 * c * c + a2 * s * s, 2.0 * (b2 - a2) * c * s, b2 * s * s + a2 * c * c
+    mx, my = mean
+    coeffs = np.array([qa, qb, qc, -2 * qa * mx - qb * my, -2 * qc * my - qb * mx,
+                       qa * mx * mx + qb * mx * my + qc * my * my - a2 * b2])
+    coeffs = coeffs / np.linalg.norm(coeffs)
+    return EllipseFit(
+        center=(float(mx), float(my)),
+        long_axis=float(semi[1]),
+        short_axis=float(semi[0]),
+        orientation_rad=float(angle),
+        conic=tuple(float(v) for v in coeffs),  # type: ignore[arg-type]
+    )
+
+
 def _geometric(conic_n: np.ndarray, mean: np.ndarray, scale: float) -> EllipseFit:
     a, b, c, d, e, f = conic_n
     q = np.array([[a, b / 2.0], [b / 2.0, c]])

@@ -45,7 +45,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="I0:SIDE[:PHASE]",
         default=None,
         help="instead of --arena: one post touching link I0 (1 = head) on SIDE (left|right) with the "
-        "body in --gait's shape at PHASE (default: the gait's contact phase, 0); the body starts "
+        "body in --gait's shape at PHASE (default: the gait's stored contact phase, else 0); the body starts "
         "in that shape (the gait should start there too, with no ramp) ('' = none)",
     )
     p.add_argument("--gait", default=None, help="gait of the library for --post-at")
@@ -115,7 +115,8 @@ def run(args: argparse.Namespace) -> int:
             raise SystemExit("oal mock-world: --post-at needs --gait (the shape at the contact phase)")
         try:
             post = parse_post_at(args.post_at, len(robot.yaw_joints) + 1)
-            r0 = args.amplitude_scale * find_gait(args.gait).evaluator().joint_angles(contact_phase(post))
+            gait = find_gait(args.gait)
+            r0 = args.amplitude_scale * gait.evaluator().joint_angles(contact_phase(post, gait.prediction))
             arena = post_at_arena(robot, post, r0)
         except (GaitLibraryError, PostAtError) as exc:
             raise SystemExit(f"oal mock-world: {exc}") from None

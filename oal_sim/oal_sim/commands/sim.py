@@ -20,8 +20,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--arena", help="arena name in config/arenas or a YAML path (or use --post-at)")
     p.add_argument("--post-at", metavar="I0:SIDE[:PHASE]",
                    help="instead of an arena: one post touching link I0 (1 = head) on SIDE (left|right) when "
-                        "the gait is at PHASE (fraction of the cycle in [0, 1); default: the gait's contact "
-                        "phase, 0); the trial starts in that shape with no ramp")
+                        "the gait is at PHASE (fraction of the cycle in [0, 1); default: the gait's stored "
+                        "contact phase, else 0); the trial starts in that shape with no ramp")
     p.add_argument(
         "--post-radius",
         type=float,
@@ -109,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
             if args.ramp not in (None, 0.0):
                 raise SystemExit("oal sim: --post-at starts in the gait's shape: no --ramp")
             post = parse_post_at(args.post_at, len(robot.yaw_joints) + 1)
-            phase = contact_phase(post)
+            phase = contact_phase(post, gait.prediction)
             r_start = args.amplitude_scale * gait.evaluator().joint_angles(phase)
             arena = post_at_arena(robot, post, r_start, args.post_radius)
         else:
