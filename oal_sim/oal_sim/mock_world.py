@@ -24,6 +24,7 @@ import json
 import math
 import socket
 import threading
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO
@@ -148,9 +149,70 @@ class LatestMarkers:
         with self._lock:
             self._pos = pos
 
+    def reset(self, markers_xy: np.ndarray) -> None:
+        """Show these markers at once (the body was put there, it did not move there)."""
+        self.update(markers_xy)
+
+    def follow(self, t: np.ndarray, markers_xy: np.ndarray) -> None:
+        """The body's path since the last update: (K,) times, (K, N, 2) markers; shows the last."""
+        self.update(markers_xy[-1])
+
     def markers(self, frame_index: int, t: float) -> tuple[np.ndarray, np.ndarray]:
         with self._lock:
             pos = self._pos.copy()
+        return pos, np.ones(len(pos), dtype=bool)
+
+
+class MarkerPlayback(LatestMarkers):
+    """Marker source that plays the body's path back with no marker moving more than max_move_m per frame.
+
+    The quasi-static world has no time scale for a snap (a preloaded body released at once) and the
+    mock world can fall behind the servo stream: either would make one frame's markers jump by
+    centimetres. A real body passes through the states between; this source shows them, each frame
+    advancing along the queued path as far as the bound allows (then it catches up): docs/simulator.md.
+    """
+
+    def __init__(self, markers_xy: np.ndarray, height_m: float, max_move_m: float) -> None:
+        if not (math.isfinite(max_move_m) and max_move_m > 0):
+            raise MockWorldError(f"max_move_m must be a finite length > 0, got {max_move_m}")
+        super().__init__(markers_xy, height_m)
+        self.max_move_m = float(max_move_m)
+        self._queue: deque[tuple[float, np.ndarray]] = deque()
+        self._shown_t = -math.inf
+        self.max_lag_s = 0.0  # the longest the shown body was behind the simulated one (s of its time)
+        self.behind_frames = 0  # frames that ended still behind the simulated body
+
+    def reset(self, markers_xy: np.ndarray) -> None:
+        with self._lock:
+            self._queue.clear()
+        self.update(markers_xy)
+
+    def follow(self, t: np.ndarray, markers_xy: np.ndarray) -> None:
+        pieces = [(float(tk), self._lift(xy)) for tk, xy in zip(t, markers_xy, strict=True)]
+        with self._lock:
+            self._queue.extend(pieces)
+
+    def markers(self, frame_index: int, t: float) -> tuple[np.ndarray, np.ndarray]:
+        with self._lock:
+            start = self._pos
+            shown = start
+            while self._queue:
+                t_next, nxt = self._queue[0]
+                d = float(np.max(np.linalg.norm(nxt[:, :2] - start[:, :2], axis=1)))
+                if d <= self.max_move_m:
+                    shown = nxt
+                    self._shown_t = t_next
+                    self._queue.popleft()
+                    continue
+                if shown is start:  # a piece longer than the bound: go part of the way (straight)
+                    shown = start + (nxt - start) * (self.max_move_m / d)
+                break
+            if self._queue:
+                self.behind_frames += 1
+                if math.isfinite(self._shown_t):
+                    self.max_lag_s = max(self.max_lag_s, self._queue[-1][0] - self._shown_t)
+            self._pos = shown
+            pos = shown.copy()
         return pos, np.ones(len(pos), dtype=bool)
 
 
@@ -159,8 +221,10 @@ class MockWorld:
 
     def __init__(self, robot: Robot, world: World, markers: LatestMarkers,
                  truth_csv: IO[str] | None = None, max_step_s: float = 0.05, hold_start_shape: bool = False,
-                 loads: ServoLoadSender | None = None) -> None:
+                 loads: ServoLoadSender | None = None, piece_m: float = 0.002) -> None:
         self.robot = robot
+        # the path shown to the markers is cut in pieces no marker moves more than piece_m along
+        self.piece_m = piece_m
         # hold_start_shape: the body starts in the world's shape (e.g. --post-at) and the servos
         # drive it from there; otherwise the first reading puts the body in the servos' shape
         self.hold_start_shape = hold_start_shape
@@ -174,6 +238,9 @@ class MockWorld:
         self.loads = loads
         self.max_torque_nm = 0.0
         self._last: tuple[float, np.ndarray] | None = None
+        # the last state whose markers went to the marker source: (time, pose, actual joint angles)
+        self._shown: tuple[float, np.ndarray, np.ndarray] = (0.0, world.state.pose.copy(),
+                                                             world.state.r.copy())
         self._csv = csv.writer(truth_csv) if truth_csv is not None else None
         if self._csv is not None:
             n_markers = len(robot.marker_s_m)
@@ -193,7 +260,8 @@ class MockWorld:
             if not self.hold_start_shape:
                 self.world.set_shape(r)
             self._last = (reading.t, r)
-            self.markers.update(self.world.markers())
+            self._shown = (reading.t, self.world.state.pose.copy(), self.world.state.r.copy())
+            self.markers.reset(self.world.markers())
             return None
         t0, r0 = self._last
         dt = reading.t - t0
@@ -203,13 +271,13 @@ class MockWorld:
         # A gap in the stream (start-up, a paused process) is taken in bounded sub-steps.
         n = max(1, math.ceil(dt / self.max_step_s))
         try:
-            result = self._advance(r0, r, dt, n)
+            result, path = self._advance(t0, r0, r, dt, n)
         except (ContactSolveError, WorldError):
             # many simultaneous contacts can defeat one contact solve; retry the interval from
             # the same state in finer steps, and fail loudly if that does not help either
             self.world.state = saved
             self.refined_steps += 1
-            result = self._advance(r0, r, dt, 8 * n)
+            result, path = self._advance(t0, r0, r, dt, 8 * n)
         if not np.all(np.isfinite(self.world.state.pose)):
             raise MockWorldError(f"the simulated body left the plane of numbers at t={reading.t:.3f}: "
                                  f"pose {self.world.state.pose.tolist()}")
@@ -218,7 +286,8 @@ class MockWorld:
             self.world.set_shape(r)
         self.steps += 1
         self.joint_torque_nm = result.joint_torque_nm.copy()
-        self.markers.update(self.world.markers())
+        path[-1] = (reading.t, self.world.state.pose.copy(), self.world.state.r.copy())
+        self.markers.follow(*self._marker_path(path))
         tau: np.ndarray | None = None
         if result is not None:
             if self.loads is not None:
@@ -235,16 +304,36 @@ class MockWorld:
                                     *([f"{x:.5f}" for x in tau] if tau is not None else [""] * len(r))])
         return result
 
-    def _advance(self, r0: np.ndarray, r: np.ndarray, dt: float, n: int) -> StepResult:
-        """Move the body from servo angles r0 to r over dt seconds in n exponential-midpoint steps."""
+    def _advance(self, t0: float, r0: np.ndarray, r: np.ndarray, dt: float,
+                 n: int) -> tuple[StepResult, list[tuple[float, np.ndarray, np.ndarray]]]:
+        """Move the body from servo angles r0 to r over dt seconds in n exponential-midpoint steps;
+        also returns (time, pose, actual joint angles) at the end of each step."""
         h = dt / n
         rdot = (r - r0) / dt
         result: StepResult | None = None
+        path = []
         for k in range(n):
             r_start = r0 + rdot * (k * h)
             result = self.world.step(r_start + 0.5 * h * rdot, rdot, h, r_start=r_start)
+            path.append((t0 + (k + 1) * h, result.pose.copy(), result.r.copy()))
         assert result is not None
-        return result
+        return result, path
+
+    def _marker_path(self, path: list[tuple[float, np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
+        """Times and markers of the body passing from the last shown state through ``path``, in
+        pieces along which no marker moves more than piece_m (pose and joint angles interpolated)."""
+        t_prev, pose_prev, r_prev = self._shown
+        m_prev = self.world.markers_at(r_prev[None, :], pose_prev[None, :])[0]
+        times, marks = [], []
+        for t, pose, r in path:
+            m = self.world.markers_at(r[None, :], pose[None, :])[0]
+            k = max(1, math.ceil(float(np.max(np.linalg.norm(m - m_prev, axis=1))) / self.piece_m))
+            s = np.arange(1, k + 1)[:, None] / k
+            times.append(t_prev + s[:, 0] * (t - t_prev))
+            marks.append(self.world.markers_at(r_prev + s * (r - r_prev), pose_prev + s * (pose - pose_prev)))
+            t_prev, pose_prev, r_prev, m_prev = t, pose, r, m
+        self._shown = (t_prev, pose_prev, r_prev)
+        return np.concatenate(times), np.concatenate(marks)
 
     def run(self, listener: ServoStateListener, stop: threading.Event, idle_timeout_s: float = 0.5) -> None:
         """Follow the servo stream until stop is set."""

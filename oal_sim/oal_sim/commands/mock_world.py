@@ -72,6 +72,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rate", type=float, default=120.0, help="mocap frame rate, Hz")
     p.add_argument("--marker-height", type=float, default=0.03, help="marker height above the ground, m")
     p.add_argument(
+        "--max-marker-speed",
+        type=float,
+        default=1.2,
+        help="fastest a marker is shown to move, m/s (default 1.2: 1 cm per 120 FPS frame, above the "
+        "body's gait motion): a snap of the quasi-static body or a lag of the world is played back "
+        "through the states in between",
+    )
+    p.add_argument(
         "--truth-csv", default=None, help="write the simulated pose per step to this CSV ('' = none)"
     )
     p.add_argument(
@@ -96,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
     from oal_description.arena import load_arena
     from oal_description.robot import load_robot
     from oal_sim.mock_world import (
-        LatestMarkers,
+        MarkerPlayback,
         MockWorld,
         ServoLoadSender,
         ServoStateListener,
@@ -125,7 +133,9 @@ def run(args: argparse.Namespace) -> int:
         with open(args.arena_json, "w") as fh:
             json.dump(arena.to_dict(), fh, indent=2)
     world = World(robot, arena, args.ground, r0=r0, servo=args.servo)
-    markers = LatestMarkers(world.markers(), args.marker_height)
+    if not (args.max_marker_speed > 0 and args.rate > 0):
+        raise SystemExit("oal mock-world: --max-marker-speed and --rate must be > 0")
+    markers = MarkerPlayback(world.markers(), args.marker_height, args.max_marker_speed / args.rate)
     truth = open_truth_csv(args.truth_csv or None)
     loads = ServoLoadSender(robot, args.bus_load_udp) if args.bus_load_udp is not None else None
     mock = MockWorld(robot, world, markers, truth_csv=truth, hold_start_shape=r0 is not None, loads=loads)
@@ -165,7 +175,8 @@ def run(args: argparse.Namespace) -> int:
     print(
         f"mock world stopped after {mock.steps} steps at pose x={pose[0]:.4f} y={pose[1]:.4f} "
         f"heading={pose[2]:.4f}; max penetration {mock.max_penetration_m * 1000:.2f} mm; "
-        f"{mock.refined_steps} intervals re-solved in finer steps"
+        f"{mock.refined_steps} intervals re-solved in finer steps; markers shown behind the body in "
+        f"{markers.behind_frames} frames, at most {markers.max_lag_s * 1000:.0f} ms"
         + (
             f"; {loads.sent} load datagrams, max |joint torque| {mock.max_torque_nm:.3f} N m" if loads else ""
         ),
