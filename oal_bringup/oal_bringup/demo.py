@@ -49,7 +49,9 @@ class DemoError(RuntimeError):
 
 @dataclass(frozen=True)
 class DemoConfig:
-    gait: str = "sparse_ellipse"
+    # obstacle-aided locomotion: the optimizer's head-contact gait among the sparse posts (the
+    # arena file's seed) moves farther per cycle than on free ground (docs/simulator.md, the demo)
+    gait: str = "head_contact_left_ellipse"
     arena: str = "sparse_posts"
     cycles: int = 3
     period_s: float = 4.0

@@ -86,19 +86,24 @@ class ServoStateListener:
 
     def receive(self, timeout_s: float) -> ServoReading | None:
         """The newest reading that arrives within timeout_s (older queued ones are skipped)."""
+        queued = self.receive_all(timeout_s)
+        return queued[-1] if queued else None
+
+    def receive_all(self, timeout_s: float) -> list[ServoReading]:
+        """Every reading queued, oldest first (waits up to timeout_s for the first)."""
         self.sock.settimeout(timeout_s)
-        latest: ServoReading | None = None
+        queued: list[ServoReading] = []
         try:
             while True:
                 data = self.sock.recv(65536)
                 try:
-                    latest = parse_state_datagram(data)
+                    queued.append(parse_state_datagram(data))
                 except MockWorldError:
                     self.malformed += 1
                 self.sock.settimeout(0.0)  # drain what is queued, then return
         except (TimeoutError, BlockingIOError):
             pass
-        return latest
+        return queued
 
     def close(self) -> None:
         self.sock.close()
@@ -338,9 +343,20 @@ class MockWorld:
     def run(self, listener: ServoStateListener, stop: threading.Event, idle_timeout_s: float = 0.5) -> None:
         """Follow the servo stream until stop is set."""
         while not stop.is_set():
-            reading = listener.receive(idle_timeout_s)
-            if reading is not None:
+            for reading in self.catch_up(listener.receive_all(idle_timeout_s)):
                 self.apply(reading)
+
+    def catch_up(self, queued: list[ServoReading]) -> list[ServoReading]:
+        """The queued readings to step through: when the world fell behind the stream, every one at
+        least max_step_s after the one before, and the newest (the body follows the servos' path, not
+        a straight line from where it was to where the servos are now)."""
+        t = -math.inf if self._last is None else self._last[0]
+        out = []
+        for k, reading in enumerate(queued):
+            if reading.t - t >= self.max_step_s or k == len(queued) - 1:
+                out.append(reading)
+                t = reading.t
+        return out
 
 
 def open_truth_csv(path: str | Path | None) -> IO[str] | None:

@@ -14,7 +14,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                     "trial_recorder started by the trial runner; then analyse the bag. Prints where the "
                     "bag, the report and the pictures are.")
     p.add_argument(
-        "--gait", default="sparse_ellipse", help="gait name from config/gaits (default: %(default)s)"
+        "--gait", default="head_contact_left_ellipse",
+        help="gait name from config/gaits (default: %(default)s)"
     )
     p.add_argument(
         "--arena", default="sparse_posts", help="arena name from config/arenas (default: %(default)s)"
@@ -89,10 +90,11 @@ def run(args: argparse.Namespace) -> int:
             f"{bag['speed_bl_per_s']:+.4f} BL/s, {summary['contacts']} post contacts"
         )
     if res.free_ground:
-        print(
-            f"  same gait on free ground (simulated, batch): "
-            f"{res.free_ground['mean_displacement_per_cycle_bl']:+.3f} BL/cycle"
-        )
+        free = res.free_ground["mean_displacement_per_cycle_bl"]
+        print(f"  same gait on free ground (simulated, batch): {free:+.3f} BL/cycle")
+        if bag and args.arena != "free":
+            gain = bag["displacement_per_cycle_bl"] - free
+            print(f"  the posts {'help' if gain > 0 else 'hinder'}: {gain:+.3f} BL/cycle against free ground")
     print(f"  bag:      {res.bag_dir}")
     print(f"  report:   {summary['report']}")
     print(f"  pictures: {Path(summary['report']).parent if summary['report'] else '-'}")
