@@ -35,17 +35,14 @@ TOPICS = {
 }
 
 
+SHORT = ("--cycles", "1", "--period", "3", "--ramp", "0.5")
+
+
 def _run_demo(out: Path, *args: str) -> dict:
     res = subprocess.run(
         [
             str(OAL),
             "demo",
-            "--cycles",
-            "1",
-            "--period",
-            "3",
-            "--ramp",
-            "0.5",
             "--out",
             str(out),
             "--name",
@@ -65,12 +62,15 @@ def _run_demo(out: Path, *args: str) -> dict:
 def demo(tmp_path_factory):
     # the plumbing checks compare with a robot that moves little in its ramps and rests straight
     # at the end: free ground (among posts the ramps push off posts too)
-    return _run_demo(tmp_path_factory.mktemp("demo"), "--arena", "free", "--gait", "sparse_ellipse")
+    return _run_demo(tmp_path_factory.mktemp("demo"), *SHORT, "--arena", "free", "--gait", "sparse_ellipse")
 
 
 @pytest.fixture(scope="module")
 def demo_posts(tmp_path_factory):
-    return _run_demo(tmp_path_factory.mktemp("demo_posts"))  # the default trial: among sparse posts
+    # `make demo`'s own trial (about 35 s): among sparse posts its three cycles show the phenomenon
+    # however busy the machine (a shortened one cycle trial moved +0.17 to +0.42 BL: the mocap can
+    # lag the gait by up to 1 s where the world falls behind real time, a large part of one cycle)
+    return _run_demo(tmp_path_factory.mktemp("demo_posts"))
 
 
 def _read_bag(bag: Path):
@@ -142,9 +142,34 @@ def test_report_numbers_agree_with_the_simulation(demo):
     assert Path(demo["report"]).is_file()
 
 
-def test_default_demo_touches_posts_and_reports_free_ground_beside(demo_posts):
-    assert demo_posts["contacts"] >= 1
-    assert math.isfinite(demo_posts["free_ground_displacement_per_cycle_bl"])
+#: `oal demo` (defaults), 7 runs on a busy 2-core machine: +0.442 to +0.544 BL per cycle with 28 to 32
+#: post contacts, the same gait on free ground +0.036 (batch): gains 0.406 to 0.509. The test asks
+#: for three quarters of the smallest.
+GAIN_BL_PER_CYCLE = 0.3
+
+
+def test_default_demo_shows_obstacle_aided_locomotion(demo_posts):
+    # the trial ran to its end (a liveness abort fails `oal demo`), touched posts, and they helped
+    assert demo_posts["cycles"] == 3
+    assert demo_posts["contacts"] >= 10
+    free = demo_posts["free_ground_displacement_per_cycle_bl"]
+    assert math.isfinite(free) and free < 0.1
+    assert demo_posts["displacement_per_cycle_bl"] > free + GAIN_BL_PER_CYCLE
+
+
+def test_the_midline_among_posts_is_continuous_and_every_marker_valid(demo_posts):
+    # the mock world plays snaps and its own lags back at <= 1.2 m/s (1 cm per 120 FPS frame): the
+    # bridge's 4 cm continuity gate never loses a marker (docs/simulator.md, the mock world's markers)
+    msgs = _read_bag(Path(demo_posts["bag"]))["/mocap/midline"]
+    stamps = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for _, m in msgs])
+    order = np.argsort(stamps, kind="stable")  # the bag's files are read one after the other
+    stamps = stamps[order]
+    clouds = [unpack_midline(msgs[k][1]) for k in order]
+    assert all(c.valid.all() for c in clouds)
+    xy = np.array([c.positions[:, :2] for c in clouds])
+    move = np.linalg.norm(np.diff(xy, axis=0), axis=2).max(axis=1)
+    frames = np.maximum(1, np.round(np.diff(stamps) * 120.0))  # a frame the recorder missed
+    assert np.all(move <= 0.01 * frames + 1e-4), f"{np.max(move / frames) * 1000:.1f} mm in one frame"
 
 
 @pytest.mark.parametrize("which", ["demo", "demo_posts"])
@@ -161,7 +186,8 @@ def test_joint_states_effort_is_the_simulated_joint_torque(which, request):
     eff = np.array([[m.effort[i] for i in yaw] for _, m in states])  # pitch joints: NaN (not read back)
     with open(demo["truth_csv"]) as fh:
         rows = list(csv.DictReader(fh))
-    t_truth = np.array([float(r["t"]) for r in rows])
+    # when the torques went to the bus: a world behind the servo stream sends those of older readings
+    t_truth = np.array([float(r["t_sent"]) for r in rows])
     names = [n for n in rows[0] if n.startswith("tau")]
     tau = np.array([[float(r[n]) for n in names] for r in rows])
     assert len(names) == eff.shape[1] == 6

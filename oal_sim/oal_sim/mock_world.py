@@ -24,6 +24,7 @@ import json
 import math
 import socket
 import threading
+import time
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
@@ -252,7 +253,7 @@ class MockWorld:
             self._csv.writerow(["t", "x", "y", "heading", "n_contacts", "min_gap_m",
                                 *[f"r{j.name.split('_')[-1]}" for j in robot.yaw_joints],
                                 *[f"m{k}_{c}" for k in range(1, n_markers + 1) for c in "xy"],
-                                *[f"tau{j.name.split('_')[-1]}_nm" for j in robot.yaw_joints]])
+                                *[f"tau{j.name.split('_')[-1]}_nm" for j in robot.yaw_joints], "t_sent"])
 
     def apply(self, reading: ServoReading) -> StepResult | None:
         """Advance the body with the servos following this reading (the first one only sets the shape).
@@ -294,10 +295,12 @@ class MockWorld:
         path[-1] = (reading.t, self.world.state.pose.copy(), self.world.state.r.copy())
         self.markers.follow(*self._marker_path(path))
         tau: np.ndarray | None = None
+        t_sent: float | None = None  # wall time the torques went to the bus (t is the reading's)
         if result is not None:
             if self.loads is not None:
                 tau = result.joint_torque_nm
                 self.max_torque_nm = max(self.max_torque_nm, float(np.max(np.abs(tau))))
+                t_sent = time.time()
                 self.loads.send(reading.t, tau)
             self.max_penetration_m = max(self.max_penetration_m, -min(0.0, result.min_gap))
             if self._csv is not None:
@@ -306,7 +309,8 @@ class MockWorld:
                 self._csv.writerow([f"{reading.t:.6f}", f"{pose[0]:.6f}", f"{pose[1]:.6f}", f"{pose[2]:.6f}",
                                     int(np.count_nonzero(result.force > 0)), gap, *[f"{x:.5f}" for x in r],
                                     *[f"{v:.6f}" for v in self.world.markers().reshape(-1)],
-                                    *([f"{x:.5f}" for x in tau] if tau is not None else [""] * len(r))])
+                                    *([f"{x:.5f}" for x in tau] if tau is not None else [""] * len(r)),
+                                    "" if t_sent is None else f"{t_sent:.6f}"])
         return result
 
     def _advance(self, t0: float, r0: np.ndarray, r: np.ndarray, dt: float,
