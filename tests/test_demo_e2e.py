@@ -142,9 +142,10 @@ def test_report_numbers_agree_with_the_simulation(demo):
     assert Path(demo["report"]).is_file()
 
 
-#: `oal demo` (defaults), 7 runs on a busy 2-core machine: +0.442 to +0.544 BL per cycle with 28 to 32
-#: post contacts, the same gait on free ground +0.036 (batch): gains 0.406 to 0.509. The test asks
-#: for three quarters of the smallest.
+#: `oal demo` (defaults) on a busy 2-core machine, 8 runs as the mock world was built: +0.442 to
+#: +0.544 BL per cycle with 27 to 32 post contacts (the final code: +0.442, +0.452, +0.453), the
+#: same gait on free ground +0.036 (batch): gains 0.406 to 0.509. The test asks for three quarters
+#: of the smallest.
 GAIN_BL_PER_CYCLE = 0.3
 
 

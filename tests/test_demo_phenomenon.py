@@ -9,8 +9,8 @@ from oal_bringup.demo import DemoConfig, free_ground_reference
 
 #: The default trial in batch (`free_ground_reference(DemoConfig(), "sparse_posts")`) moves
 #: +0.485 BL per cycle with 29 post contacts, the same gait on free ground +0.036: a gain of
-#: 0.449 BL per cycle (the full stack, `oal demo`: +0.415 to +0.43). The test asks for two
-#: thirds of it.
+#: 0.449 BL per cycle (the full stack, `oal demo`: gains +0.406 to +0.509, tests/test_demo_e2e.py).
+#: The test asks for two thirds of it.
 GAIN_BL_PER_CYCLE = 0.3
 
 
