@@ -139,195 +139,247 @@ def element_velocity_matrix(p: StepProblem) -> np.ndarray:
     return out
 
 
-#: sparsity patterns of the program by layout: (COO order, CSC row indices, CSC column pointers)
-Patterns = dict[tuple[object, ...], tuple[np.ndarray, np.ndarray, np.ndarray]]
-
-
-def _csc(
-    cache: Patterns,
-    key: tuple[object, ...],
-    rows: list[np.ndarray],
-    cols: list[np.ndarray],
-    vals: list[np.ndarray],
-    shape: tuple[int, int],
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """CSC (data, indices, indptr) from COO blocks; a block layout is sorted once per layout."""
-    data = np.concatenate(vals) if vals else np.zeros(0)
-    pat = cache.get(key)
-    if pat is None or pat[0].size != data.size:
-        r = np.concatenate(rows) if rows else np.zeros(0, int)
-        c = np.concatenate(cols) if cols else np.zeros(0, int)
-        order = np.lexsort((r, c))
-        indptr = np.concatenate([[0], np.cumsum(np.bincount(c, minlength=shape[1]))])
-        pat = (order, r[order].astype(np.int64), indptr.astype(np.int64))
-        cache[key] = pat
-    order, indices, indptr = pat
-    return data[order], indices, indptr
-
-
-def solve_step(
-    p: StepProblem,
-    patterns: Patterns | None = None,
-    solvers: dict[tuple[object, ...], clarabel.DefaultSolver] | None = None,
-) -> StepSolution:
-    """Solve the step's convex program (module doc) with Clarabel.
-
-    ``patterns`` and ``solvers`` (dicts kept by the caller, e.g. the world) save re-sorting the
-    sparse layout and re-building the solver for steps with the same numbers of links, joints
-    and contacts (the data of a kept solver is updated; its results equal a new solver's)."""
-    cache: Patterns = {} if patterns is None else patterns
-    solvers = {} if solvers is None else solvers
-    n_l, n_m = p.offsets.shape
-    e_n = n_l * n_m
-    nj = p.b_link.shape[2] - 3
-    m = p.gap.shape[0]
-    dt = float(p.dt)
+def _layout(p: StepProblem) -> tuple[object, ...]:
+    """What fixes the program's sparsity: numbers of links, elements, joints, contacts; ground, servo kind."""
     law = p.law
-    dry = not p.viscous
     servo = not law.stiff
     elastic = servo and bool(np.all(law.slope_rad > 0))
     if servo and not elastic and np.any(law.slope_rad > 0):
         raise ValueError("servo slopes must be all > 0 (compliant) or all 0 (rigid-plastic)")
-    nx = 3 + nj
-    # variable layout: (xi, qd), link velocities y, cone epigraphs t, servo split a, tau, p, |p| <= u, forces
-    # f
-    sizes = {
-        "x": nx,
-        "y": 3 * n_l if dry else 0,
-        "t": e_n if dry else 0,
-        "a": nj if servo else 0,
-        "tau": nj if elastic else 0,
-        "p": nj if servo else 0,
-        "u": nj if servo else 0,
-        "f": m if p.compliance > 0 else 0,
-    }
-    idx: dict[str, np.ndarray] = {}
-    n = 0
-    for key, size in sizes.items():
-        idx[key] = np.arange(n, n + size)
-        n += size
-    i_x, i_y, i_t, i_a, i_tau, i_p, i_u, i_f = (idx[k] for k in sizes)
-    i_qd = i_x[3:]
+    n_l, n_m = p.offsets.shape
+    return (n_l, n_m, p.b_link.shape[2] - 3, p.gap.shape[0], not p.viscous, servo, elastic, p.compliance > 0)
 
-    q_lin = np.zeros(n)
-    pr: list[np.ndarray] = []
-    pc: list[np.ndarray] = []
-    pv: list[np.ndarray] = []
-    if dry:
-        q_lin[i_t] = 1.0
-    else:  # Rayleigh function 1/2 v^T D v: P block sum B^T D B over (xi, qd)
-        bel = element_velocity_matrix(p)
-        kk = np.einsum("lmki,lmk,lmkj->ij", bel, p.coef, bel)
-        rr, cc = np.meshgrid(i_x, i_x, indexing="ij")
-        upper = rr <= cc
-        pr.append(rr[upper])
-        pc.append(cc[upper])
-        pv.append(kk[upper])
-    k = np.ones(nj)
-    if servo:
-        q_lin[i_u] = law.tau_limit_nm / dt
+
+class _Coo:
+    """COO blocks of a sparse matrix in a fixed order; ``mark`` names a block whose values change per step."""
+
+    def __init__(self) -> None:
+        self.rows: list[np.ndarray] = []
+        self.cols: list[np.ndarray] = []
+        self.vals: list[np.ndarray] = []
+        self.size = 0
+        self.slots: dict[str, slice] = {}
+
+    def add(self, r: np.ndarray, c: np.ndarray, v: np.ndarray | float, mark: str | None = None) -> None:
+        r, c = np.broadcast_arrays(np.asarray(r, np.int64), np.asarray(c, np.int64))
+        self.rows.append(r.ravel())
+        self.cols.append(c.ravel())
+        self.vals.append(np.broadcast_to(np.asarray(v, float), r.shape).ravel().copy())
+        if mark is not None:
+            self.slots[mark] = slice(self.size, self.size + r.size)
+        self.size += r.size
+
+    def csc(self, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(values in COO order, CSC order of the COO entries, CSC row indices, CSC column pointers)."""
+        r = np.concatenate(self.rows) if self.rows else np.zeros(0, np.int64)
+        c = np.concatenate(self.cols) if self.cols else np.zeros(0, np.int64)
+        v = np.concatenate(self.vals) if self.vals else np.zeros(0)
+        order = np.lexsort((r, c))
+        indptr = np.concatenate([[0], np.cumsum(np.bincount(c, minlength=shape[1]))]).astype(np.int64)
+        return v, order, r[order], indptr
+
+
+class _Program:
+    """The step program of one layout: its sparse structure (built once) and where a step's data go.
+
+    Constant terms (ground coefficients, element offsets, servo law, joint limits, compliance)
+    are kept from the first problem and checked against each later one; a step fills only the
+    terms that change (dt, the link velocity matrix, the contact rows, the right-hand side)."""
+
+    def __init__(self, p: StepProblem, layout: tuple[object, ...]) -> None:
+        n_l, n_m, nj, m, dry, servo, elastic, soft = layout
+        assert isinstance(n_l, int) and isinstance(n_m, int) and isinstance(nj, int) and isinstance(m, int)
+        self.p0 = p
+        law = p.law
+        e_n = n_l * n_m
+        nx = 3 + nj
+        # variables: (xi, qd), link velocities y, cone epigraphs t, servo split a, tau, p, |p| <= u, forces f
+        sizes = {"x": nx, "y": 3 * n_l if dry else 0, "t": e_n if dry else 0, "a": nj if servo else 0,
+                 "tau": nj if elastic else 0, "p": nj if servo else 0, "u": nj if servo else 0,
+                 "f": m if soft else 0}
+        idx: dict[str, np.ndarray] = {}
+        n = 0
+        for key, size in sizes.items():
+            idx[key] = np.arange(n, n + size)
+            n += size
+        self.n = n
+        self.idx = idx
+        i_x, i_y, i_t, i_a, i_tau, i_p, i_u, i_f = (idx[k] for k in sizes)
+        i_qd = i_x[3:]
+        self.k = law.tau_limit_nm / law.slope_rad if elastic else np.ones(nj)
+        # P (upper triangle) and q
+        pm = _Coo()
+        if not dry:  # Rayleigh function 1/2 v^T D v: P block sum B^T D B over (xi, qd)
+            rr, cc = np.meshgrid(i_x, i_x, indexing="ij")
+            self.upper = rr <= cc
+            pm.add(rr[self.upper], cc[self.upper], 0.0, "kk")
         if elastic:
-            k = law.tau_limit_nm / law.slope_rad
-            pr.append(i_tau)
-            pc.append(i_tau)
-            pv.append(1.0 / (k * dt))
-    if i_f.size:
-        pr.append(i_f)
-        pc.append(i_f)
-        pv.append(np.full(m, p.compliance / dt))
-    layout: tuple[object, ...] = (n_l, n_m, nj, m, dry, servo, elastic, bool(i_f.size))
-    pcsc = _csc(cache, ("P", *layout), pr, pc, pv, (n, n))
-
-    rows: list[np.ndarray] = []
-    cols: list[np.ndarray] = []
-    vals: list[np.ndarray] = []
-    b: list[np.ndarray] = []
-    row = 0
-
-    def add(r: np.ndarray, c: np.ndarray, v: np.ndarray | float) -> None:  # 1-D rows and columns
-        rows.append(r)
-        cols.append(c)
-        vals.append(v.ravel() if isinstance(v, np.ndarray) and v.size == r.size else np.full(r.size, v))
-
-    jr = np.arange(nj)
-    contact_rows = np.zeros(0, int)
-    # zero cone: the servo split (or the prescribed rates), then the link velocities y = B x
-    add(row + jr, i_qd, dt)
-    if servo:
-        add(row + jr, i_a, 1.0)
-        add(row + jr, i_p, 1.0)
-        if elastic:
-            add(row + jr, i_tau, 1.0 / k)
-        b.append(np.asarray(p.target, float) - p.q)
-    else:
-        b.append(dt * np.asarray(p.target, float))
-    row += nj
-    if dry:
-        ny = 3 * n_l
-        add(row + np.repeat(np.arange(ny), nx), np.tile(i_x, ny), p.b_link.reshape(ny, nx))
-        add(row + np.arange(ny), i_y, -1.0)
-        b.append(np.zeros(ny))
-        row += ny
-    n_zero = row
-    # nonnegative cone
-    if servo:
-        add(row + jr, i_a, 1.0)
-        add(row + nj + jr, i_a, -1.0)
-        b.append(np.tile(np.broadcast_to(law.margin_rad, (nj,)), 2))
-        row += 2 * nj
-        add(row + jr, i_p, 1.0)
-        add(row + jr, i_u, -1.0)
-        add(row + nj + jr, i_p, -1.0)
-        add(row + nj + jr, i_u, -1.0)
-        b.append(np.zeros(2 * nj))
-        row += 2 * nj
-        lim = np.maximum(p.limit, np.abs(p.q))  # a joint already at its stop stays there
-        add(row + jr, i_qd, dt)
-        add(row + nj + jr, i_qd, -dt)
-        b.append(lim - p.q)
-        b.append(lim + p.q)
-        row += 2 * nj
-    if m:
-        # in velocity units: gap / dt + Gc xi + Hc qd + (c / dt) f >= 0 (its multiplier is the force)
-        gh = np.concatenate([p.g_c, p.h_c], axis=1)  # (m, 3 + J)
-        add(row + np.repeat(np.arange(m), nx), np.tile(i_x, m), -gh.ravel())
-        contact_rows = row + np.arange(m)
-        b.append(np.asarray(p.gap, float) / dt)
-        row += m
-        if i_f.size:  # soft contacts: the force is a variable, c f its depth
-            add(contact_rows, i_f, -p.compliance / dt)
-            add(row + np.arange(m), i_f, -1.0)
+            pm.add(i_tau, i_tau, 0.0, "tau")
+        if soft:
+            pm.add(i_f, i_f, 0.0, "f")
+        self.p_vals, p_order, self.p_indices, self.p_indptr = pm.csc((n, n))
+        self.p_order, self.p_slots = p_order, pm.slots
+        self.q = np.zeros(n)
+        if dry:
+            self.q[i_t] = 1.0
+        # A and b, cone by cone
+        a = _Coo()
+        b: list[np.ndarray] = []
+        jr = np.arange(nj)
+        row = 0
+        a.add(row + jr, i_qd, 0.0, "dt_z")  # zero cone: the servo split (or the prescribed rates)
+        if servo:
+            a.add(row + jr, i_a, 1.0)
+            a.add(row + jr, i_p, 1.0)
+            if elastic:
+                a.add(row + jr, i_tau, 1.0 / self.k)
+        b.append(np.zeros(nj))
+        row += nj
+        if dry:  # ... then the link velocities y = B x
+            ny = 3 * n_l
+            a.add(row + np.arange(ny)[:, None], i_x[None, :], 0.0, "blink")
+            a.add(row + np.arange(ny), i_y, -1.0)
+            b.append(np.zeros(ny))
+            row += ny
+        self.n_zero = row
+        self.lim_rows = slice(0, 0)
+        if servo:  # nonnegative cone: |a| <= margin, |p| <= u, hard stops
+            a.add(row + jr, i_a, 1.0)
+            a.add(row + nj + jr, i_a, -1.0)
+            b.append(np.tile(np.broadcast_to(law.margin_rad, (nj,)), 2))
+            row += 2 * nj
+            a.add(row + jr, i_p, 1.0)
+            a.add(row + jr, i_u, -1.0)
+            a.add(row + nj + jr, i_p, -1.0)
+            a.add(row + nj + jr, i_u, -1.0)
+            b.append(np.zeros(2 * nj))
+            row += 2 * nj
+            a.add(row + jr, i_qd, 0.0, "dt_lim+")
+            a.add(row + nj + jr, i_qd, 0.0, "dt_lim-")
+            b.append(np.zeros(2 * nj))
+            self.lim_rows = slice(row, row + 2 * nj)
+            row += 2 * nj
+        self.contact_rows = np.arange(row, row + m)
+        if m:  # in velocity units: gap / dt + Gc xi + Hc qd + (c / dt) f >= 0 (its multiplier is the force)
+            a.add(self.contact_rows[:, None], i_x[None, :], 0.0, "gh")
             b.append(np.zeros(m))
             row += m
-    n_nonneg = row - n_zero
-    # second-order cones: t_e >= |C_e v_e|, v_e = (a_t, a_n + d omega) of its link's y
-    soc_start = row
-    if dry:
-        base = row + 3 * np.arange(e_n)
-        link = np.repeat(np.arange(n_l), n_m)
-        ct, cn = p.coef[..., 0].ravel(), p.coef[..., 1].ravel()
-        add(base, i_t, -1.0)
-        add(base + 1, i_y[3 * link], -ct)
-        add(base + 2, i_y[3 * link + 1], -cn)
-        add(base + 2, i_y[3 * link + 2], -cn * p.offsets.ravel())
-        b.append(np.zeros(3 * e_n))
-        row += 3 * e_n
-    acsc = _csc(cache, ("A", *layout), rows, cols, vals, (row, n))
-    cones = [clarabel.ZeroConeT(n_zero)]
-    if n_nonneg:
-        cones.append(clarabel.NonnegativeConeT(n_nonneg))
-    if dry:
-        cones.extend([clarabel.SecondOrderConeT(3)] * e_n)
-    bvec = np.concatenate(b)
-    solver = solvers.get(layout)
-    if solver is None:  # one solver per layout: later steps only update its data (same sparsity)
-        pmat = sparse.csc_matrix(pcsc, shape=(n, n))
-        amat = sparse.csc_matrix(acsc, shape=(row, n))
-        solver = clarabel.DefaultSolver(pmat, q_lin, amat, bvec, cones, _settings())
-        solvers[layout] = solver
-    else:
-        solver.update(P=pcsc[0], q=q_lin, A=acsc[0], b=bvec)
-    sol = solver.solve()
+            if soft:  # soft contacts: the force is a variable, c f its depth
+                a.add(self.contact_rows, i_f, 0.0, "c_dt")
+                a.add(row + np.arange(m), i_f, -1.0)
+                b.append(np.zeros(m))
+                row += m
+        n_nonneg = row - self.n_zero
+        # second-order cones: t_e >= |C_e v_e|, v_e = (a_t, a_n + d omega) of its link's y
+        self.soc_start = row
+        if dry:
+            base = row + 3 * np.arange(e_n)
+            link = np.repeat(np.arange(n_l), n_m)
+            ct, cn = p.coef[..., 0].ravel(), p.coef[..., 1].ravel()
+            a.add(base, i_t, -1.0)
+            a.add(base + 1, i_y[3 * link], -ct)
+            a.add(base + 2, i_y[3 * link + 1], -cn)
+            a.add(base + 2, i_y[3 * link + 2], -cn * p.offsets.ravel())
+            b.append(np.zeros(3 * e_n))
+            row += 3 * e_n
+        self.n_rows = row
+        self.a_vals, self.a_order, self.a_indices, self.a_indptr = a.csc((row, n))
+        self.a_slots = a.slots
+        self.b = np.concatenate(b)
+        self.cones = [clarabel.ZeroConeT(self.n_zero)]
+        if n_nonneg:
+            self.cones.append(clarabel.NonnegativeConeT(n_nonneg))
+        if dry:
+            self.cones.extend([clarabel.SecondOrderConeT(3)] * e_n)
+        self.solver: clarabel.DefaultSolver | None = None
+
+    def fits(self, p: StepProblem) -> bool:
+        """p's constant terms are this program's (the same objects, or equal values)."""
+        p0 = self.p0
+
+        def same(a: np.ndarray, b: np.ndarray) -> bool:
+            return a is b or np.array_equal(a, b)
+
+        return (
+            p.compliance == p0.compliance
+            and same(p.coef, p0.coef)
+            and same(p.offsets, p0.offsets)
+            and same(p.limit, p0.limit)
+            and (p.law is p0.law or all(same(getattr(p.law, f), getattr(p0.law, f))
+                                        for f in ("tau_limit_nm", "margin_rad", "slope_rad")))
+        )
+
+    def solve(self, p: StepProblem) -> clarabel.DefaultSolution:
+        """Fill in the step's data and solve (a kept solver is updated: same sparsity)."""
+        dt = float(p.dt)
+        law = p.law
+        idx = self.idx
+        nj = p.b_link.shape[2] - 3
+        # P and q
+        pv = self.p_vals
+        ps = self.p_slots
+        if "kk" in ps:
+            bel = element_velocity_matrix(p)
+            kk = np.einsum("lmki,lmk,lmkj->ij", bel, p.coef, bel)
+            pv[ps["kk"]] = kk[self.upper]
+        if "tau" in ps:
+            pv[ps["tau"]] = 1.0 / (self.k * dt)
+        if "f" in ps:
+            pv[ps["f"]] = p.compliance / dt
+        q = self.q
+        if idx["u"].size:
+            q[idx["u"]] = law.tau_limit_nm / dt
+        # A and b
+        av = self.a_vals
+        s = self.a_slots
+        av[s["dt_z"]] = dt
+        b = self.b
+        qv = p.q
+        if law.stiff:
+            b[:nj] = dt * np.asarray(p.target, float)
+        else:
+            b[:nj] = np.asarray(p.target, float) - qv
+        if "blink" in s:
+            av[s["blink"]] = p.b_link.ravel()
+        if "dt_lim+" in s:
+            av[s["dt_lim+"]] = dt
+            av[s["dt_lim-"]] = -dt
+            lim = np.maximum(p.limit, np.abs(qv))  # a joint already at its stop stays there
+            b[self.lim_rows] = np.concatenate([lim - qv, lim + qv])
+        if "gh" in s:
+            av[s["gh"]] = -np.concatenate([p.g_c, p.h_c], axis=1).ravel()
+            b[self.contact_rows] = np.asarray(p.gap, float) / dt
+        if "c_dt" in s:
+            av[s["c_dt"]] = -p.compliance / dt
+        pdata, adata = pv[self.p_order], av[self.a_order]
+        if self.solver is None:
+            pmat = sparse.csc_matrix((pdata, self.p_indices, self.p_indptr), shape=(self.n, self.n))
+            amat = sparse.csc_matrix((adata, self.a_indices, self.a_indptr), shape=(self.n_rows, self.n))
+            self.solver = clarabel.DefaultSolver(pmat, q, amat, b, self.cones, _settings())
+        else:
+            self.solver.update(P=pdata, q=q, A=adata, b=b)
+        return self.solver.solve()
+
+
+#: kept step programs by layout (e.g. one dict per world): later steps only update a solver's data
+Programs = dict[tuple[object, ...], _Program]
+
+
+def solve_step(p: StepProblem, programs: Programs | None = None) -> StepSolution:
+    """Solve the step's convex program (module doc) with Clarabel.
+
+    ``programs`` (a dict kept by the caller, e.g. the world) saves re-building the sparse
+    structure and the solver for steps of the same layout (numbers of links, joints and
+    contacts): a kept solver's data are updated, and its results equal a new solver's."""
+    programs = {} if programs is None else programs
+    layout = _layout(p)
+    prog = programs.get(layout)
+    if prog is None or not prog.fits(p):
+        prog = programs[layout] = _Program(p, layout)
+    n_l, n_m, nj, m, dry, servo, elastic, soft = layout
+    law = p.law
+    dt = float(p.dt)
+    sol = prog.solve(p)
     ok = (clarabel.SolverStatus.Solved, clarabel.SolverStatus.AlmostSolved)
     if sol.status not in ok:
         raise StepSolveError(
@@ -336,22 +388,28 @@ def solve_step(
         )
     x = np.asarray(sol.x)
     z = np.asarray(sol.z)
-    xq = x[i_x]
-    v = np.einsum("lmki,i->lmk", element_velocity_matrix(p), xq)
+    idx = prog.idx
+    xq = x[idx["x"]]
+    yl = p.b_link @ xq  # (L, 3) link (t, n, omega) velocities
+    v = np.empty(p.offsets.shape + (2,))
+    v[..., 0] = yl[:, None, 0]
+    v[..., 1] = yl[:, None, 1] + p.offsets * yl[:, None, 2]
     if dry:  # forces: the cone multipliers; power: Coulomb's law at the solved velocities
-        zs = z[soc_start : soc_start + 3 * e_n].reshape(n_l, n_m, 3)
+        e_n = p.offsets.size
+        zs = z[prog.soc_start : prog.soc_start + 3 * e_n].reshape(p.offsets.shape + (3,))
         fel = p.coef * zs[..., 1:]
         power = -float(np.sum(np.hypot(p.coef[..., 0] * v[..., 0], p.coef[..., 1] * v[..., 1])))
     else:
         fel = -p.coef * v
         power = -float(np.sum(p.coef * v * v))
+    assert isinstance(nj, int)
     torque = -dt * z[:nj]
     yielding = np.zeros(nj, dtype=bool)
     if servo:
         if elastic:
-            torque = x[i_tau]
+            torque = x[idx["tau"]]
         yielding = np.abs(torque) >= law.tau_limit_nm * (1.0 - YIELD_TOL)
-    force = x[i_f] if i_f.size else z[contact_rows]
+    force = x[idx["f"]] if soft else z[prog.contact_rows]
     # interior-point multipliers of released contacts are ~1e-12, not 0: below the solver's
     # relative tolerance of the ground's whole friction force they are zero
     # (soft contacts: compressed by less than DEPTH_TOL, which is the solver's precision on the gaps)

@@ -44,7 +44,7 @@ from oal_description.robot import Robot
 from oal_gait.gaits.schedule import raised_cosine
 from oal_gait.mechanics.rft import CoulombFriction, GroundModel, ViscousDrag, ground_from_name
 from oal_sim.contacts import ContactSet, find_contacts
-from oal_sim.quasistatic import Patterns, ServoLaw, StepProblem, StepSolveError, solve_step
+from oal_sim.quasistatic import Programs, ServoLaw, StepProblem, StepSolveError, solve_step
 from oal_tracking.trials import metrics as trial_metrics
 
 
@@ -175,8 +175,7 @@ class World:
         self.penetration_tol = float(penetration_tol_m)
         self.split_steps = 0  # steps still not within the tolerance at the finest split
         self._end_cache: tuple[np.ndarray, np.ndarray, ContactSet] | None = None
-        self._patterns: Patterns = {}
-        self._solvers: dict[tuple[object, ...], object] = {}  # clarabel solvers by layout (quasistatic)
+        self._programs: Programs = {}  # step programs and their solvers by layout (quasistatic)
         self.servo = servo_law(robot, servo)
         if self.servo.tau_limit_nm.shape != (self.chain.n_joints,):
             raise WorldError(f"servo law: need {self.chain.n_joints} joints, got "
@@ -476,7 +475,7 @@ class World:
         prob = self.step_problem(q_mid, target, dt, cs)
         g_c, h_c = prob.g_c, prob.h_c
         try:
-            sol = solve_step(prob, self._patterns, self._solvers)
+            sol = solve_step(prob, self._programs)
         except StepSolveError as exc:
             raise WorldError(f"t={st.t:.4f} s: {exc}") from None
         xi, qd = sol.xi, sol.qd
