@@ -127,6 +127,9 @@ def _settings() -> clarabel.DefaultSettings:
     s.tol_ktratio = 1e-8
     s.max_iter = 100
     s.presolve_enable = False  # (no infinite bounds to presolve; allows data updates of a kept solver)
+    # iterative refinement of the KKT solves costs a third of the solve and changes trajectories by < 1e-7 BL
+    # (benchmarks/bench_sim.py; the tests against the engine and cvxpy hold without it)
+    s.iterative_refinement_enable = False
     return s
 
 
