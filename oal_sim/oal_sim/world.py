@@ -323,34 +323,48 @@ class World:
         """(L, 3, 3 + J): each link's (tangential, normal, angular) velocity per unit (xi, joint rates).
 
         Link axes (t toward the head, n to the left); the same kinematics as balance.py's terms."""
-        nj, nl = self.chain.n_joints, self.chain.n_links
-        rates = np.vstack([np.zeros(nj), np.eye(nj)])
-        poses, v, om = link_shape_velocity(self.chain, np.broadcast_to(r, (nj + 1, nj)), rates, self.frame)
-        c, s = np.cos(poses.angle[0]), np.sin(poses.angle[0])
-        px, py = poses.x[0], poses.y[0]
-        out = np.zeros((nl, 3, 3 + nj))
-        out[:, 0, 0], out[:, 0, 1], out[:, 0, 2] = c, s, s * px - c * py
-        out[:, 1, 0], out[:, 1, 1], out[:, 1, 2] = -s, c, c * px + s * py
-        out[:, 2, 2] = 1.0
-        vx, vy = v[1:, :, 0], v[1:, :, 1]  # (J, L) per unit joint rate
-        out[:, 0, 3:] = (c * vx + s * vy).T
-        out[:, 1, 3:] = (c * vy - s * vx).T
-        out[:, 2, 3:] = om[1:].T
+        out: np.ndarray = self._link_velocity_matrices(np.asarray(r, dtype=float)[None, :])[0]
         return out
 
-    def _gap_jacobian(self, cs: ContactSet, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(m, 3) and (m, J): rate of each contact gap per unit body velocity and per unit joint rate."""
-        c, s = math.cos(self.state.pose[2]), math.sin(self.state.pose[2])
-        n = np.stack(
-            [c * cs.normal[:, 0] + s * cs.normal[:, 1], -s * cs.normal[:, 0] + c * cs.normal[:, 1]], axis=-1
+    def _link_velocity_matrices(self, shapes: np.ndarray) -> np.ndarray:
+        """(S, L, 3, 3 + J): link_velocity_matrix at each of the shapes (S, J), in one chain evaluation."""
+        nj, nl = self.chain.n_joints, self.chain.n_links
+        n_s = shapes.shape[0]
+        poses, v, om = link_shape_velocity(
+            self.chain, np.repeat(shapes, nj, axis=0), np.tile(np.eye(nj), (n_s, 1)), self.frame
         )
-        nj, h = self.chain.n_joints, 1e-6
-        rr = np.concatenate([r[None, :], r + h * np.eye(nj), r - h * np.eye(nj)])  # (2J + 1, J)
-        lp = link_poses(self.chain, rr, self.frame)
-        p = self._points_from_poses(lp.x, lp.y, lp.angle, cs.link_index, cs.s)  # (2J + 1, m, 2)
-        g = np.stack([n[:, 0], n[:, 1], p[0, :, 0] * n[:, 1] - p[0, :, 1] * n[:, 0]], axis=1)
-        dp = (p[1 : nj + 1] - p[nj + 1 :]) / (2.0 * h)  # (J, m, 2), O(h^2) exact
-        return g, np.einsum("jmk,mk->mj", dp, n)
+        ang = poses.angle.reshape(n_s, nj, nl)[:, 0]
+        c, s = np.cos(ang), np.sin(ang)  # (S, L)
+        px, py = poses.x.reshape(n_s, nj, nl)[:, 0], poses.y.reshape(n_s, nj, nl)[:, 0]
+        out = np.zeros((n_s, nl, 3, 3 + nj))
+        out[:, :, 0, 0], out[:, :, 0, 1], out[:, :, 0, 2] = c, s, s * px - c * py
+        out[:, :, 1, 0], out[:, :, 1, 1], out[:, :, 1, 2] = -s, c, c * px + s * py
+        out[:, :, 2, 2] = 1.0
+        v = v.reshape(n_s, nj, nl, 2)  # per unit joint rate
+        vx, vy = v[..., 0], v[..., 1]
+        cj, sj = c[:, None, :], s[:, None, :]
+        out[:, :, 0, 3:] = (cj * vx + sj * vy).transpose(0, 2, 1)
+        out[:, :, 1, 3:] = (cj * vy - sj * vx).transpose(0, 2, 1)
+        out[:, :, 2, 3:] = om.reshape(n_s, nj, nl).transpose(0, 2, 1)
+        return out
+
+    def _gap_jacobian(
+        self, cs: ContactSet, r: np.ndarray, b_link: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(m, 3) and (m, J): rate of each contact gap per unit body velocity and per unit joint rate.
+
+        The normal (body frame) times the contact point's velocity, that of a point of its link
+        (``b_link``: link_velocity_matrix(r), computed if not given)."""
+        c, s = math.cos(self.state.pose[2]), math.sin(self.state.pose[2])
+        nx, ny = c * cs.normal[:, 0] + s * cs.normal[:, 1], -s * cs.normal[:, 0] + c * cs.normal[:, 1]
+        b = self.link_velocity_matrix(r) if b_link is None else b_link
+        k = cs.link_index
+        off = 0.5 * self.chain.link_lengths[k] - cs.s  # from the link's midpoint toward its head end
+        bk = b[k]  # (m, 3, 3 + J)
+        ca, sa = bk[:, 0, 0], bk[:, 0, 1]  # the link's axis (cos, sin) in the body frame
+        n_t, n_n = nx * ca + ny * sa, ny * ca - nx * sa
+        jac = n_t[:, None] * bk[:, 0, :] + n_n[:, None] * (bk[:, 1, :] + off[:, None] * bk[:, 2, :])
+        return jac[:, :3], jac[:, 3:]
 
     def step_problem(
         self, q_mid: np.ndarray, target: np.ndarray, dt: float, cs: ContactSet | None = None
@@ -362,13 +376,15 @@ class World:
         contact candidates (default: those of the current state)."""
         st = self.state
         cs = self.contacts() if cs is None else cs
-        if len(cs):
-            g_c, h_c = self._gap_jacobian(cs, st.r)
+        if len(cs):  # the ground terms at q_mid, the contact rates at the start shape: one chain evaluation
+            b_mid, b_start = self._link_velocity_matrices(np.stack([np.asarray(q_mid, dtype=float), st.r]))
+            g_c, h_c = self._gap_jacobian(cs, st.r, b_start)
         else:
+            b_mid = self.link_velocity_matrix(q_mid)
             g_c, h_c = np.zeros((0, 3)), np.zeros((0, self.chain.n_joints))
         return StepProblem(
             dt=dt,
-            b_link=self.link_velocity_matrix(q_mid),
+            b_link=b_mid,
             offsets=self._offsets,
             coef=self._coef,
             viscous=isinstance(self.ground, ViscousDrag),
