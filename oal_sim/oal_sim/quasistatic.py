@@ -142,15 +142,26 @@ def element_velocity_matrix(p: StepProblem) -> np.ndarray:
     return out
 
 
-def _layout(p: StepProblem) -> tuple[object, ...]:
-    """What fixes the program's sparsity: numbers of links, elements, joints, contacts; ground, servo kind."""
-    law = p.law
+def _servo_kind(law: ServoLaw) -> tuple[bool, bool]:
+    """(servo, elastic): the joints are servos (not stiff), with an elastic range (slopes > 0)."""
     servo = not law.stiff
     elastic = servo and bool(np.all(law.slope_rad > 0))
     if servo and not elastic and np.any(law.slope_rad > 0):
         raise ValueError("servo slopes must be all > 0 (compliant) or all 0 (rigid-plastic)")
+    return servo, elastic
+
+
+def _layout(p: StepProblem, programs: Programs) -> tuple[object, ...]:
+    """What fixes the program's sparsity: numbers of links, elements, joints, contacts; ground, servo kind."""
+    law = p.law
+    prev = next(iter(programs.values()), None)  # a law seen before is not checked again
+    servo, elastic = (prev.kind if prev is not None and prev.p0.law is law else _servo_kind(law))
     n_l, n_m = p.offsets.shape
     return (n_l, n_m, p.b_link.shape[2] - 3, p.gap.shape[0], not p.viscous, servo, elastic, p.compliance > 0)
+
+
+#: kept step programs by layout (e.g. one dict per world): later steps only update a solver's data
+Programs = dict[tuple[object, ...], "_Program"]
 
 
 class _Coo:
@@ -194,6 +205,8 @@ class _Program:
         assert isinstance(n_l, int) and isinstance(n_m, int) and isinstance(nj, int) and isinstance(m, int)
         self.p0 = p
         law = p.law
+        self.kind = (bool(servo), bool(elastic))
+        self.ftol = FORCE_TOL * float(np.sum(p.coef[..., 0]))
         e_n = n_l * n_m
         nx = 3 + nj
         # variables: (xi, qd), link velocities y, cone epigraphs t, servo split a, tau, p, |p| <= u, forces f
@@ -364,10 +377,6 @@ class _Program:
         return self.solver.solve()
 
 
-#: kept step programs by layout (e.g. one dict per world): later steps only update a solver's data
-Programs = dict[tuple[object, ...], _Program]
-
-
 def solve_step(p: StepProblem, programs: Programs | None = None) -> StepSolution:
     """Solve the step's convex program (module doc) with Clarabel.
 
@@ -375,7 +384,7 @@ def solve_step(p: StepProblem, programs: Programs | None = None) -> StepSolution
     structure and the solver for steps of the same layout (numbers of links, joints and
     contacts): a kept solver's data are updated, and its results equal a new solver's."""
     programs = {} if programs is None else programs
-    layout = _layout(p)
+    layout = _layout(p, programs)
     prog = programs.get(layout)
     if prog is None or not prog.fits(p):
         prog = programs[layout] = _Program(p, layout)
@@ -389,8 +398,8 @@ def solve_step(p: StepProblem, programs: Programs | None = None) -> StepSolution
             f"quasi-static step: Clarabel status {sol.status} after {sol.iterations} iterations "
             f"({m} contacts, dt {dt:g} s)"
         )
-    x = np.asarray(sol.x)
-    z = np.asarray(sol.z)
+    x = np.fromiter(sol.x, float, prog.n)
+    z = np.fromiter(sol.z, float, prog.n_rows)
     idx = prog.idx
     xq = x[idx["x"]]
     yl = p.b_link @ xq  # (L, 3) link (t, n, omega) velocities
@@ -416,7 +425,7 @@ def solve_step(p: StepProblem, programs: Programs | None = None) -> StepSolution
     # interior-point multipliers of released contacts are ~1e-12, not 0: below the solver's
     # relative tolerance of the ground's whole friction force they are zero
     # (soft contacts: compressed by less than DEPTH_TOL, which is the solver's precision on the gaps)
-    ftol = FORCE_TOL * float(np.sum(p.coef[..., 0]))
+    ftol = prog.ftol
     if p.compliance > 0:
         ftol = max(ftol, DEPTH_TOL / p.compliance)
     force = np.where(force > ftol, force, 0.0)
