@@ -41,6 +41,7 @@ KKT multipliers (forces) and the spring split (torques).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import clarabel
@@ -308,6 +309,7 @@ class _Program:
         if dry:
             self.cones.extend([clarabel.SecondOrderConeT(3)] * e_n)
         self.solver: clarabel.DefaultSolver | None = None
+        self.pq_dt = math.nan  # the dt of the solver's P and q (dry ground: they change with dt only)
 
     def fits(self, p: StepProblem) -> bool:
         """p's constant terms are this program's (the same objects, or equal values)."""
@@ -372,8 +374,11 @@ class _Program:
             pmat = sparse.csc_matrix((pdata, self.p_indices, self.p_indptr), shape=(self.n, self.n))
             amat = sparse.csc_matrix((adata, self.a_indices, self.a_indptr), shape=(self.n_rows, self.n))
             self.solver = clarabel.DefaultSolver(pmat, q, amat, b, self.cones, _settings())
-        else:
+        elif dt != self.pq_dt or "kk" in ps:
             self.solver.update(P=pdata, q=q, A=adata, b=b)
+        else:
+            self.solver.update(A=adata, b=b)
+        self.pq_dt = dt
         return self.solver.solve()
 
 
