@@ -45,6 +45,8 @@ class ContactSet:
         sets = [c for c in sets if len(c)]
         if not sets:
             return ContactSet.empty()
+        if len(sets) == 1:
+            return sets[0]
         return ContactSet(*(np.concatenate([getattr(c, f) for c in sets]) for f in
                             ("link_index", "s", "kind", "obstacle", "gap", "normal", "point")))
 
@@ -69,17 +71,20 @@ def post_contacts(a: np.ndarray, b: np.ndarray, half_width: float, posts: np.nda
         return ContactSet.empty()
     c = posts[near]
     t, q = closest_on_segments(c, a, b)  # (L, K)
-    lengths = np.hypot(*(b - a).T)
-    # a centre on the midline (deep penetration) falls back to the link's left normal
-    left = np.stack([-(b - a)[:, 1], (b - a)[:, 0]], axis=1) / np.maximum(lengths, _EPS)[:, None]
-    d, n = _unit(q - c[None, :, :], np.broadcast_to(left[:, None, :], q.shape))
+    ab = b - a
+    lengths = np.hypot(ab[:, 0], ab[:, 1])
+    rel = q - c[None, :, :]
+    d = np.hypot(rel[..., 0], rel[..., 1])
     gap = d - half_width - radius
     keep = gap < margin
     keep &= ~((t >= 1.0 - 1e-12) & (np.arange(n_links)[:, None] < n_links - 1))
     li, ki = np.nonzero(keep)
+    # a centre on the midline (deep penetration) falls back to the link's left normal
+    left = np.stack([-ab[li, 1], ab[li, 0]], axis=1) / np.maximum(lengths[li], _EPS)[:, None]
+    _, n = _unit(rel[li, ki], left)
     return ContactSet(
         link_index=li.astype(int), s=t[li, ki] * lengths[li], kind=np.full(li.size, POST),
-        obstacle=near[ki].astype(int), gap=gap[li, ki], normal=n[li, ki], point=q[li, ki],
+        obstacle=near[ki].astype(int), gap=gap[li, ki], normal=n, point=q[li, ki],
     )
 
 
@@ -89,28 +94,30 @@ def wall_contacts(a: np.ndarray, b: np.ndarray, half_width: float, walls: np.nda
     if walls.shape[0] == 0:
         return ContactSet.empty()
     n_links = a.shape[0]
-    lengths = np.hypot(*(b - a).T)
+    ab = b - a
+    lengths = np.hypot(ab[:, 0], ab[:, 1])
     verts = np.concatenate([a, b[-1:]], axis=0)  # (L+1, 2) head tip, joints, tail tip
     v_link = np.concatenate([np.arange(n_links), [n_links - 1]])
     v_s = np.concatenate([np.zeros(n_links), [lengths[-1]]])
     # vertices against walls: closest points of each wall to each vertex
     t, q = closest_on_segments(verts, walls[:, 0], walls[:, 1])  # (M, V)
-    toward = centroid[None, None, :] - q  # fallback normal when a vertex lies on a wall
-    d, n = _unit(verts[None, :, :] - q, toward / np.maximum(np.hypot(*toward.T).T[..., None], _EPS))
-    gap = d - half_width
+    rel = verts[None, :, :] - q
+    gap = np.hypot(rel[..., 0], rel[..., 1]) - half_width
     wi, vi = np.nonzero(gap < margin)
+    toward = centroid[None, :] - q[wi, vi]  # fallback normal when a vertex lies on a wall
+    _, n = _unit(rel[wi, vi], toward / np.maximum(np.hypot(toward[:, 0], toward[:, 1]), _EPS)[:, None])
     out = [ContactSet(link_index=v_link[vi].astype(int), s=v_s[vi], kind=np.full(vi.size, WALL),
-                      obstacle=wi.astype(int), gap=gap[wi, vi], normal=n[wi, vi], point=verts[vi])]
+                      obstacle=wi.astype(int), gap=gap[wi, vi], normal=n, point=verts[vi])]
     # wall end points against link interiors
     ends = walls.reshape(-1, 2)
     t2, q2 = closest_on_segments(ends, a, b)  # (L, 2M)
-    left = np.stack([-(b - a)[:, 1], (b - a)[:, 0]], axis=1) / np.maximum(lengths, _EPS)[:, None]
-    d2, n2 = _unit(q2 - ends[None, :, :], np.broadcast_to(left[:, None, :], q2.shape))
-    gap2 = d2 - half_width
+    rel2 = q2 - ends[None, :, :]
+    gap2 = np.hypot(rel2[..., 0], rel2[..., 1]) - half_width
     li, ei = np.nonzero((gap2 < margin) & (t2 > 1e-12) & (t2 < 1.0 - 1e-12))
+    left = np.stack([-ab[li, 1], ab[li, 0]], axis=1) / np.maximum(lengths[li], _EPS)[:, None]
+    _, n2 = _unit(rel2[li, ei], left)
     out.append(ContactSet(link_index=li.astype(int), s=t2[li, ei] * lengths[li], kind=np.full(li.size, WALL),
-                          obstacle=(ei // 2).astype(int), gap=gap2[li, ei], normal=n2[li, ei],
-                          point=q2[li, ei]))
+                          obstacle=(ei // 2).astype(int), gap=gap2[li, ei], normal=n2, point=q2[li, ei]))
     return ContactSet.concat(out)
 
 
