@@ -6,7 +6,10 @@ sparse template (sparse_ellipse, config/gaits/paper.yaml) at a 4 s period, half-
 and 3 cycles on dry friction, at 200 steps per cycle and at the default 100 of
 `oal sim`/`oal study`, without the per-state exact clearance (the study's setting; `oal sim`
 adds it). Real-time factor = simulated seconds / wall seconds, best of --repeat runs; the
-target is 20x. The load average is printed: on a shared machine the wall time grows with it.
+target is 20x. The load average is printed: on a shared machine the wall time grows with it,
+and the CPU seconds of the run (process time) show how much of the wall time was the trial's.
+"solves" counts the step programs (Clarabel solves): a split step or a damped move through a
+servo snap solves more than one, which is what makes the dense arena the slowest.
 
 Usage: .venv/bin/python benchmarks/bench_sim.py [--repeat N] [--gait NAME]
 """
@@ -17,6 +20,7 @@ import argparse
 import math
 import os
 import time
+from dataclasses import dataclass
 
 from oal_description.arena import load_arena
 from oal_description.robot import load_robot
@@ -27,16 +31,23 @@ ARENAS = ("free", "parallel_walls", "single_post", "sparse_posts", "dense_posts"
 TARGET = 20.0
 
 
-def trial(
-    robot, arena_name: str, gait: str, steps: int, servo: str = "ax12a"
-) -> tuple[float, float, dict[str, int]]:
+@dataclass(frozen=True)
+class Run:
+    sim_s: float
+    wall_s: float
+    cpu_s: float
+    solves: int
+    yield_steps: int
+
+
+def trial(robot, arena_name: str, gait: str, steps: int, servo: str = "ax12a") -> Run:
     arena = load_arena(arena_name, robot)
     drive = ShapeDrive(find_gait(gait).evaluator(), 4.0, 1.0, 2.0)
     world = World(robot, arena, "coulomb", servo=servo)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     rec = simulate_gait(world, drive, 3, steps, exact_clearance=False)
-    wall = time.perf_counter() - t0
-    return float(rec.t[-1] - rec.t[0]), wall, rec.solver_counts
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return Run(float(rec.t[-1] - rec.t[0]), wall, cpu, world.solves, rec.solver_counts.get("yield", 0))
 
 
 def main() -> int:
@@ -54,23 +65,22 @@ def main() -> int:
         f"target {TARGET:.0f}x; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores"
     )
     print(
-        f"{'arena':<20} {'steps/cycle':>11} {'sim s':>7} {'wall s':>8} {'RTF':>7} {'target':>7} "
-        f"{'RTF/target':>10}  solver steps"
+        f"{'arena':<20} {'steps/cycle':>11} {'sim s':>6} {'wall s':>7} {'CPU s':>6} {'RTF':>6} {'target':>6} "
+        f"{'RTF/target':>10} {'solves':>6} {'yield steps':>11}"
     )
     worst = math.inf
     for name in ARENAS:
         for steps in (200, 100):
-            best, sim, counts = math.inf, 0.0, {}
-            for _ in range(args.repeat):
-                sim, wall, counts = trial(robot, name, args.gait, steps, args.servo)
-                best = min(best, wall)
-            rtf = sim / best
+            runs = [trial(robot, name, args.gait, steps, args.servo) for _ in range(args.repeat)]
+            best = min(runs, key=lambda r: r.wall_s)
+            rtf = best.sim_s / best.wall_s
             if steps == 100:
                 worst = min(worst, rtf)
             print(
-                f"{name:<20} {steps:>11} {sim:>7.1f} {best:>8.3f} {rtf:>6.1f}x {TARGET:>6.0f}x "
-                f"{rtf / TARGET:>10.2f}  {counts}"
+                f"{name:<20} {steps:>11} {best.sim_s:>6.1f} {best.wall_s:>7.3f} {best.cpu_s:>6.3f} "
+                f"{rtf:>5.1f}x {TARGET:>5.0f}x {rtf / TARGET:>10.2f} {best.solves:>6} {best.yield_steps:>11}"
             )
+    print(f"load average after the runs {os.getloadavg()[0]:.1f}")
     print(
         f"slowest arena at the default 100 steps/cycle: {worst:.1f}x real time "
         f"({'meets' if worst >= TARGET else 'below'} "

@@ -174,6 +174,7 @@ class World:
         self.compliance = float(compliance_m_per_n)
         self.penetration_tol = float(penetration_tol_m)
         self.split_steps = 0  # steps still not within the tolerance at the finest split
+        self.solves = 0  # step programs solved (a split step or a damped move solves more than one)
         self._end_cache: tuple[np.ndarray, np.ndarray, ContactSet] | None = None
         self._programs: Programs = {}  # step programs and their solvers by layout (quasistatic)
         self.servo = servo_law(robot, servo)
@@ -492,6 +493,7 @@ class World:
         g_c, h_c = prob.g_c, prob.h_c
         try:
             sol = solve_step(prob, self._programs)
+            self.solves += 1
         except StepSolveError as exc:
             raise WorldError(f"t={st.t:.4f} s: {exc}") from None
         xi, qd = sol.xi, sol.qd
