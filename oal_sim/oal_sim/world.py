@@ -315,6 +315,11 @@ class World:
 
     def min_clearance(self) -> float:
         """Smallest clearance between the robot and any obstacle now (inf if no obstacle)."""
+        cache, st = self._end_cache, self.state
+        here = cache is not None and np.array_equal(cache[0], st.pose) and np.array_equal(cache[1], st.r)
+        if cache is not None and here and len(cache[2]):
+            # the last step's candidates (gap < margin) are not empty: every other obstacle is farther
+            return float(cache[2].gap.min())
         cs = self.contacts(margin=np.inf)
         return float(cs.gap.min()) if len(cs) else float("inf")
 
