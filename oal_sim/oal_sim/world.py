@@ -632,10 +632,10 @@ class TrialRecord:
         d = self.displacement_per_cycle()[-1]
         k0 = self.cycle_start_index(self.cycles - 1)
         held = bool(self.yielding[k0:].any())
-        return (
+        return (  # a Python bool (the summary is written as JSON)
             held
             and math.hypot(d[0], d[1]) < self.JAM_DISPLACEMENT_BL * body_length
-            and abs(d[2]) < self.JAM_TURN_RAD
+            and abs(float(d[2])) < self.JAM_TURN_RAD
         )
 
     def cycle_start_index(self, k: int) -> int:
