@@ -4,7 +4,8 @@ Runs the study (all trends, or --only one) over --seeds seeds at each process co
 --jobs, as `oal study` does (one process pool for every trial; trials shared by trends
 run once), and reports the wall time, the CPU time of this process and its workers, and
 the speed-up against the single-process run (the reference). On a machine shared with
-other jobs the speed-up is bounded by the cores actually free; the CPU column shows it.
+other jobs the speed-up is bounded by the cores actually free; the CPU column and the load
+average (1 min, printed after each run) show it.
 
 Usage: .venv/bin/python benchmarks/bench_study.py [--seeds N] [--only ID] [--jobs 1,2]
 """
@@ -36,8 +37,8 @@ def main() -> int:
     studies = [STUDIES[i] for i in (STUDY_IDS if only is None else (only,))]
     n_trials = len({s for st in studies for s in st.specs(args.seeds)})
     print(f"oal study {'(all trends)' if only is None else '--only ' + only}, {args.seeds} seeds: {n_trials} "
-          f"trials of 3 cycles; {os.cpu_count()} cores")
-    print(f"{'processes':>9} {'wall s':>8} {'CPU s':>8} {'s/trial':>8} {'speed-up vs 1':>14}")
+          f"trials of 3 cycles; {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}")
+    print(f"{'processes':>9} {'wall s':>8} {'CPU s':>8} {'s/trial':>8} {'speed-up vs 1':>14} {'load':>5}")
     ref = None
     for jobs in [int(j) for j in args.jobs.split(",")]:
         c0, t0 = cpu_s(), time.perf_counter()
@@ -45,7 +46,8 @@ def main() -> int:
         wall, cpu = time.perf_counter() - t0, cpu_s() - c0
         ref = wall if ref is None and jobs == 1 else ref
         ratio = f"{ref / wall:.2f}x" if ref else "-"
-        print(f"{jobs:>9} {wall:>8.1f} {cpu:>8.1f} {wall / n_trials:>8.3f} {ratio:>14}")
+        load = os.getloadavg()[0]
+        print(f"{jobs:>9} {wall:>8.1f} {cpu:>8.1f} {wall / n_trials:>8.3f} {ratio:>14} {load:>5.1f}")
     return 0
 
 
