@@ -49,7 +49,7 @@ def test_post_stays_on_the_body_through_the_contact_and_only_pushes(i0, side, ph
     before = np.nonzero(cyc.in_contact)[0]  # the states at the start and end of each contact step
     assert np.abs(gaps[np.concatenate([before, before + 1])]).max() < 1e-3
     assert gaps.min() > -1e-3
-    assert np.all(cyc.reaction >= 0.0) and cyc.reaction.shape == (cyc.s.size - 1, 2)
+    assert np.all(cyc.reaction >= 0.0) and cyc.reaction.shape == (cyc.s.size - 1,)
 
 
 def test_the_contact_step_is_the_conic_minimiser_of_the_dissipated_power():

@@ -17,7 +17,8 @@ from oal_gait.gaits.library import TemplateShape, find_gait
 from oal_gait.mechanics.connection import Model
 from oal_gait.mechanics.reconstruction import GaitPath
 from oal_gait.obstacles import refine as rf
-from oal_gait.obstacles.one_post import CycleError, closed_cycle, robot_post_offset
+from oal_gait.obstacles.one_post import CycleError, robot_post_offset
+from oal_gait.obstacles.reproduce import table_path
 
 OAL = Path(sys.executable).with_name("oal")
 MODEL = Model.default()
@@ -61,18 +62,12 @@ def test_bad_refinement_input_is_a_clear_error():
 
 
 def _best_over_phases(path: GaitPath, phases: int) -> float:
-    """Best objective over the contact phases, by the refinement's rule (the project's post on the
-    robot; a phase at which the body jams on the post is not a candidate)."""
-    best = -math.inf
-    for k in range(phases):
-        try:
-            cyc = closed_cycle(
-                MODEL, path, 1, "left", k / phases, n_steps=rf.FINAL_STEPS, offset=robot_post_offset()
-            )
-        except CycleError:
-            continue  # jammed at this phase: not a candidate
-        best = max(best, rf.score(cyc))
-    return best
+    """Best design objective over the contact phases (the project's post on the robot; a phase at
+    which the body jams on the post scores -inf)."""
+    rho = robot_post_offset()
+    return max(
+        rf.robust_score(MODEL, path, 1, "left", k / phases, rf.FINAL_STEPS, rho)[0] for k in range(phases)
+    )
 
 
 @pytest.mark.slow
@@ -91,9 +86,9 @@ def test_refined_gait_beats_each_template_at_its_best_contact_phase():
     samples = np.asarray(ref["samples"])
     assert samples.shape[1] == 2 and np.allclose(samples[0], samples[-1])
     assert np.abs(joint_angles(MODEL.basis, samples)).max() <= LIMIT + 1e-6
-    assert ref["score"] == pytest.approx(
-        ref["forward_bl"] - rf.PENALTY_PER_RAD * max(0.0, abs(ref["turn_rad"]) - rf.MAX_TURN_RAD)
-    )
+    # the robust objective is the worst of three posts, the nominal one among them
+    nominal = ref["forward_bl"] - rf.PENALTY_PER_RAD * max(0.0, abs(ref["turn_rad"]) - rf.MAX_TURN_RAD)
+    assert ref["score"] <= nominal + 1e-12
     # the templates, scored here at twice as many contact phases as the optimizer tries
     for name in ("travelling_wave", "standing_wave", "sparse_ellipse"):
         shape = find_gait(name).shape
@@ -111,16 +106,28 @@ def test_committed_refined_gait_beats_each_template_at_its_best_contact_phase(i0
     gait = find_gait(f"refined_link{i0}_left")
     p = gait.prediction
     assert p is not None and p["i0"] == i0
-    ours = p["forward_bl"] - rf.PENALTY_PER_RAD * max(0.0, abs(p["turn_rad"]) - rf.MAX_TURN_RAD)
+    rho = robot_post_offset()
+    ours = rf.robust_score(MODEL, table_path(np.asarray(gait.shape.samples)), i0, "left", p["contact_phase"],
+                           rf.FINAL_STEPS, rho)[0]
     for name in ("travelling_wave", "standing_wave", "sparse_ellipse"):
         shape = find_gait(name).shape
         assert isinstance(shape, TemplateShape)
         path = GaitPath.ellipse(shape.amplitude, shape.phi, shape.theta)
-        best = -math.inf
-        for k in range(2 * rf.PHASES):
-            try:
-                cyc = closed_cycle(MODEL, path, i0, "left", k / (2 * rf.PHASES), n_steps=rf.FINAL_STEPS)
-            except CycleError:
-                continue  # jammed at this phase: not a candidate
-            best = max(best, rf.score(cyc))
+        best = max(
+            rf.robust_score(MODEL, path, i0, "left", k / (2 * rf.PHASES), rf.FINAL_STEPS, rho)[0]
+            for k in range(2 * rf.PHASES)
+        )
         assert ours >= best, (name, best, ours)
+
+
+def test_the_design_objective_is_the_worst_of_three_post_placements():
+    """robust_score is the smallest score of the nominal post and the post 2 mm nearer to and
+    farther from the midline, and returns the nominal cycle."""
+    from oal_gait.obstacles.one_post import closed_cycle
+
+    path = GaitPath.ellipse(0.7, math.pi / 2, math.pi / 4)
+    rho = robot_post_offset()
+    val, cyc = rf.robust_score(MODEL, path, 2, "left", 0.25, 200, rho)
+    scores = [rf.score(closed_cycle(MODEL, path, 2, "left", 0.25, n_steps=200, offset=rho + d))
+              for d in (0.0, -rf.ROBUST_M, rf.ROBUST_M)]
+    assert val == min(scores) and cyc is not None and rf.score(cyc) == scores[0]

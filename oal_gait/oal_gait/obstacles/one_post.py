@@ -61,7 +61,7 @@ class ClosedCycle:
     t: np.ndarray  # (n + 1,) gait phases (rad) of the step ends, from the contact start
     centroid: np.ndarray  # (n + 1, 3) world poses of the com-mean frame (identity at start)
     s: np.ndarray  # (m + 1,) arc length (m, from the head tip) of the foot through the first contact
-    reaction: np.ndarray  # (m, 2) post force (>= 0, ground-force units) at the two stages of its steps
+    reaction: np.ndarray  # (m,) post force (>= 0, ground-force units) at the midpoints of its steps
     post: np.ndarray  # (2,) world position of the post's centre
     gap: np.ndarray  # (n + 1,) clearance (m) between post and body at the step ends
     in_contact: np.ndarray  # (n,) steps with a post force
@@ -353,14 +353,11 @@ def _contact_velocity(terms: GroundTerms, feet: _Feet, gap_rate: np.ndarray, xi0
 TERMS_BLOCK = 16
 
 
-def _build_terms(model: Model, ends: _Shapes, mids: _Shapes, k: int, terms_end: dict[int, GroundTerms],
-                 terms_mid: dict[int, GroundTerms]) -> None:
-    """Ground terms of steps k .. k + TERMS_BLOCK (start and midpoint shapes) in one batch."""
+def _build_terms(model: Model, mids: _Shapes, k: int, terms_mid: dict[int, GroundTerms]) -> None:
+    """Ground terms of the midpoint shapes of steps k .. k + TERMS_BLOCK in one batch."""
     b = min(k + TERMS_BLOCK, mids.r.shape[0])
-    both = GroundTerms.many(model.chain, model.ground, np.concatenate([ends.r[k:b], mids.r[k:b]]),
-                            np.concatenate([ends.rd[k:b], mids.rd[k:b]]), "com-mean")
-    for i in range(b - k):
-        terms_end[k + i], terms_mid[k + i] = both[i], both[b - k + i]
+    for i, terms in enumerate(GroundTerms.many(model.chain, model.ground, mids.r[k:b], mids.rd[k:b])):
+        terms_mid[k + i] = terms
 
 
 def _gap_rate(gap: np.ndarray, tau: float) -> np.ndarray:
@@ -431,7 +428,6 @@ def closed_cycle(
                 f"limit {lim[jj]:.4f} rad"
             )
     chain, ground = model.chain, model.ground
-    terms_end: dict[int, GroundTerms] = {}
     terms_mid: dict[int, GroundTerms] = {}
     try:
         r_nodes = joint_angles(model.basis, w_nodes)
@@ -459,7 +455,7 @@ def closed_cycle(
     gap = np.full(n_steps + 1, float(start_feet.gap.min()))
     in_contact = np.zeros(n_steps, dtype=bool)
     s_first = [float(start_feet.s[start_feet.link == k0][0])]
-    react: list[tuple[float, float]] = []
+    react: list[float] = []
     first_open, end, joint_steps = True, "cycle end", 0
     prev: tuple[int, ...] = ()
     last_xi = free[0, 0]
@@ -472,29 +468,24 @@ def closed_cycle(
             cen[k + 1], gap[k + 1], prev, last_xi = g_free, float(feet_end.gap.min()), (), free[k, 1]
         else:  # the midpoint rule on the balance with the post's unilateral constraint
             feet1 = _feet(ends, k, g, post, rho, sign, starts, lengths)
-            if k not in terms_end:  # the contact steps' terms, built for the next block of steps at once
-                _build_terms(model, ends, mids, k, terms_end, terms_mid)
-            terms1 = terms_end[k]
-            # stage 1 keeps the midpoint state outside the post, stage 2 the step's end (midpoint rule:
-            # the end clearance is the start's plus h times the normal velocity at the midpoint)
-            xi1, f1 = _contact_velocity(terms1, feet1, _gap_rate(feet1.gap, 0.5 * h), last_xi, prev, scale)
-            g_mid = se2_compose(g, se2_exp(0.5 * h * xi1))
+            if k not in terms_mid:  # the contact steps' terms, built for the next block of steps at once
+                _build_terms(model, mids, k, terms_mid)
+            # the midpoint state predicted with the last velocity (O(h^2), as the midpoint rule needs);
+            # the step's end clearance is the start's plus h times the normal velocity at the midpoint
+            g_mid = se2_compose(g, se2_exp(0.5 * h * last_xi))
             feet2 = _feet(mids, k, g_mid, post, rho, sign, starts, lengths)
-            terms2 = terms_mid[k]
-            act1 = tuple(int(i) for i in np.nonzero(f1 > 0)[0])
-            xi2, f2 = _contact_velocity(terms2, feet2, _gap_rate(feet1.gap, h), xi1, act1, scale)
+            xi2, f2 = _contact_velocity(terms_mid[k], feet2, _gap_rate(feet1.gap, h), last_xi, prev, scale)
             cen[k + 1] = se2_compose(g, se2_exp(h * xi2))
             gap[k + 1] = float(_feet(ends, k + 1, cen[k + 1], post, rho, sign, starts, lengths).gap.min())
             prev, last_xi = tuple(int(i) for i in np.nonzero(f2 > 0)[0]), xi2
-            pressed = bool(max(f1.max(initial=0.0), f2.max(initial=0.0)) > 0.0)
+            pressed = bool(f2.max(initial=0.0) > 0.0)
             if pressed:
-                main = int(np.argmax(f2)) if f2.max(initial=0.0) > 0.0 else int(np.argmax(f1))
-                feet_m = feet2 if f2.max(initial=0.0) > 0.0 else feet1
-                if np.count_nonzero(f2 > 0) > 1 or (feet_m.vertex[main] and 0.0 < feet_m.s[main] < body):
+                main = int(np.argmax(f2))
+                if np.count_nonzero(f2 > 0) > 1 or (feet2.vertex[main] and 0.0 < feet2.s[main] < body):
                     joint_steps += 1
                 if first_open:
-                    s_first.append(float(feet_m.s[main]))
-                    react.append((float(f1.sum()), float(f2.sum())))
+                    s_first.append(float(feet2.s[main]))
+                    react.append(float(f2.sum()))
         in_contact[k] = pressed
         if first_open and not pressed:
             first_open = False
@@ -512,7 +503,7 @@ def closed_cycle(
         t=t_end,
         centroid=cen,
         s=np.asarray(s_first),
-        reaction=np.asarray(react, dtype=float).reshape(-1, 2),
+        reaction=np.asarray(react, dtype=float),
         post=post,
         gap=gap,
         in_contact=in_contact,

@@ -22,7 +22,10 @@ from oal_gait.obstacles.one_post import MAX_TURN_RAD, ClosedCycle, CycleError, c
 HARMONICS = 3
 PHASES = 8
 PENALTY_PER_RAD = 10.0
-FINAL_STEPS = 200
+#: Post placement tolerance of the design objective (m): the post's centre this much nearer to or
+#: farther from the midline (a radius, a body width or a placement off by that much).
+ROBUST_M = 0.002
+FINAL_STEPS = 400  # steps per cycle of the one-post model in the search and the predictions
 MAX_EVALS = 150
 
 
@@ -113,9 +116,34 @@ class Refined:
         return np.asarray(self.gait.position(np.linspace(0.0, TWO_PI, n)))
 
 
+OBJECTIVE = (
+    f"the worst, over the post's centre 0 and +-{ROBUST_M * 1000:g} mm from its place off the midline, of: "
+    f"centroid forward displacement per cycle (BL) - {PENALTY_PER_RAD:g} x max(0, |turn| - "
+    f"{MAX_TURN_RAD:g} rad)"
+)
+
+
 def score(cycle: ClosedCycle) -> float:
     """The closed-cycle objective: forward displacement with the turning rule as a penalty."""
     return cycle.forward_bl - PENALTY_PER_RAD * max(0.0, abs(cycle.turn_rad) - MAX_TURN_RAD)
+
+
+def robust_score(
+    model: Model, path: GaitPath, i0: int, side: str, phase: float, n_steps: int, rho: float
+) -> tuple[float, ClosedCycle | None]:
+    """The design objective: the worst :func:`score` of the nominal post and of posts whose
+    centre is :data:`ROBUST_M` nearer to or farther from the midline (docs/gait_design.md), with
+    the nominal cycle; a gait that jams in any of them scores -inf."""
+    nominal: ClosedCycle | None = None
+    worst = math.inf
+    for d in (0.0, -ROBUST_M, ROBUST_M):
+        try:
+            cyc = closed_cycle(model, path, i0, side, phase, n_steps=n_steps, offset=rho + d)
+        except CycleError:
+            return -math.inf, None  # a candidate the model cannot evaluate (e.g. jammed) is never chosen
+        nominal = cyc if nominal is None else nominal
+        worst = min(worst, score(cyc))
+    return worst, nominal
 
 
 def ellipse_seeds(limit_peak: Callable[[GaitPath], float], limit: float) -> list[Seed]:
@@ -187,11 +215,7 @@ def refine(
     def evaluate(g: FourierGait, phase: float) -> tuple[float, ClosedCycle | None]:
         nonlocal evals
         evals += 1
-        try:
-            cyc = closed_cycle(model, g.path(), i0, side, phase % 1.0, n_steps=n_steps, offset=rho)
-        except CycleError:
-            return -math.inf, None  # a candidate the model cannot evaluate (e.g. jammed) is never chosen
-        return score(cyc), cyc
+        return robust_score(model, g.path(), i0, side, phase % 1.0, n_steps, rho)
 
     grid = np.arange(PHASES) / PHASES
     seed_scores: dict[str, tuple[float, float]] = {}
@@ -287,6 +311,5 @@ def refined_info(r: Refined, samples: int = 101) -> dict[str, object]:
         "fourier": {"center": r.gait.center.tolist(), "cos": r.gait.cos.tolist(), "sin": r.gait.sin.tolist()},
         "samples": r.samples(samples).tolist(),
         "seed_scores": {k: {"score": v[0], "contact_phase": v[1]} for k, v in r.seed_scores.items()},
-        "objective": f"centroid forward displacement per cycle (BL) - {PENALTY_PER_RAD:g} x max(0, |turn| - "
-        f"{MAX_TURN_RAD:g} rad)",
+        "objective": OBJECTIVE,
     }

@@ -20,7 +20,6 @@ from oal_gait.mechanics.fs_study import sweep_fs
 from oal_gait.mechanics.reconstruction import TWO_PI, GaitPath
 from oal_gait.obstacles.lattice import build_dag, lattice_axis, longest_path_fast
 from oal_gait.obstacles.one_post import (
-    MAX_TURN_RAD,
     ClosedCycle,
     closed_cycle,
     lattice_cycle,
@@ -41,7 +40,7 @@ from oal_gait.obstacles.post_model import (
 )
 from oal_gait.obstacles.refine import (
     FINAL_STEPS,
-    PENALTY_PER_RAD,
+    OBJECTIVE,
     Refined,
     default_seeds,
     refine,
@@ -246,9 +245,10 @@ class Study:
                 "left",
                 lim,
                 default_seeds(self.model, lim, self.post(1, "left").optimum.path.shapes),
+                budget_s=math.inf,
                 max_evals=self.settings.refine_evals,
                 offset=self.post_offset,
-            )
+            )  # stop on the evaluation count only: reproducible
             self._refined = (r, moment_ellipse(r.samples(201)[:-1]))
         return self._refined
 
@@ -741,8 +741,7 @@ def design_settings(study: Study) -> dict[str, Any]:
         "the body as capsules, the post sliding along links, rolling over joints and tips or wedged on "
         "two links, left when the direct balance's contact force would pull, met again if the body "
         "comes back",
-        "objective": f"centroid forward displacement per cycle (BL) - {PENALTY_PER_RAD:g} x max(0, |turn| - "
-        f"{MAX_TURN_RAD:g} rad)",
+        "objective": OBJECTIVE,
         "joint_limit_rad": float(robot_joint_limits(study.model.chain.n_joints).min()),
     }
 
