@@ -170,7 +170,7 @@ def test_isotropic_balance_is_the_conic_minimiser_of_the_dissipated_power():
     """The same minimum found by a conic solver (cvxpy with Clarabel: exact Coulomb cones, no
     regularisation, this file's own kinematics): the engine's regularised solve agrees to the
     regularisation's order and comes closer as eps shrinks."""
-    cvxpy = pytest.importorskip("cvxpy")
+    import cvxpy  # a requirement (requirements.txt): never skipped
     for _ in range(3):
         w, wd = RNG.uniform(-0.9, 0.9, 2), RNG.normal(size=2)
         errors = []

@@ -57,7 +57,7 @@ def test_the_contact_step_is_the_conic_minimiser_of_the_dissipated_power():
     sets) is the minimiser of the dissipated power sum mu l_e |v_e| subject to the post's
     constraint, found by a conic solver (cvxpy with Clarabel, exact Coulomb): equal to the
     regularisation's order, and closer for a smaller eps."""
-    cvxpy = pytest.importorskip("cvxpy")
+    import cvxpy  # a requirement (requirements.txt): never skipped
     cyc = op.closed_cycle(MODEL, TRAVELLING, 2, "left", 0.25, n_steps=200)
     k = int(np.nonzero(cyc.in_contact)[0][40])
     t = np.array([cyc.t[k]])
