@@ -289,7 +289,10 @@ def test_sigkill_leaves_bag_readable_up_to_last_flush(ros, tmp_path):
     assert seq == list(range(len(js)))
     ml = contents.messages["/mocap/midline"]
     assert [unpack_midline(m).frame_number for _, m in ml] == [5000 + k for k in range(len(ml))]
-    assert contents.unfinished_segment  # the segment being written when killed is set apart
+    # the segment being written when killed is set apart (the bag's partial folder; a kill between
+    # closing one segment and opening the next leaves none): every segment in the bag is closed
+    closed = [f.read_bytes()[-8:] == b"\x89MCAP0\r\n" for f in sorted(bag.glob("*.mcap"))]
+    assert closed and all(closed)
     # and the independent reader agrees
     got = mcap_messages(bag)
     assert [list(m.position) for m in got["/joint_states"]] == [list(m.position) for _, m in js]
