@@ -327,7 +327,7 @@ def _contact_velocity(terms: GroundTerms, feet: _Feet, gap_rate: np.ndarray, xi0
     order: list[tuple[int, ...]] = [tuple(i for i in range(n) if cand[i] in prev)] if prev else []
     for size in range(n + 1):
         order.extend(itertools.combinations(range(n), size))
-    fallback: tuple[float, np.ndarray, np.ndarray] | None = None
+    least = math.inf  # the smallest violation of an active set whose balance converged
     for act in order:
         if act in tried:
             continue
@@ -342,9 +342,8 @@ def _contact_velocity(terms: GroundTerms, feet: _Feet, gap_rate: np.ndarray, xi0
         force[cand[sel]] = np.maximum(lam, 0.0)
         if viol <= 1e-9:
             return xi, force
-        if fallback is None or viol < fallback[0]:
-            fallback = (viol, xi, force)
-    worst = "no active set converged" if fallback is None else f"least violation {fallback[0]:.2e}"
+        least = min(least, viol)
+    worst = "no active set's balance converged" if least == math.inf else f"least violation {least:.2e}"
     raise CycleError(f"the post contact has no consistent force balance ({n} contacts, {worst}): "
                      "the body is jammed against the post")
 
