@@ -257,14 +257,20 @@ class GroundTerms:
         dw = gt.T @ (j00[:, None] * gt + j01[:, None] * gn) + gn.T @ (j10[:, None] * gt + j11[:, None] * gn)
         return w, dw
 
-    def viscous_guess(self) -> np.ndarray:
-        """Body velocity of the unconstrained balance with linear drag of the same coefficients.
+    def viscous_guess(self, j: np.ndarray | None = None, c: np.ndarray | None = None) -> np.ndarray:
+        """Body velocity of the balance with linear drag of the same coefficients, optionally
+        with the linear constraints j xi + c = 0 (j (k, 3)).
 
         A start point for Newton's method on dry friction (as :func:`solve_body_velocity` does)."""
         lg = (self.length[:, None] * self.ground.coefficients)[:, :, None] * self.g  # l D G
         k = np.einsum("eki,ekj->ij", self.g, lg)
         f = -np.einsum("eki,ek->i", lg, self.h)
-        return np.asarray(np.linalg.solve(k, f))
+        if j is None or c is None or j.shape[0] == 0:
+            return np.asarray(np.linalg.solve(k, f))
+        n = j.shape[0]
+        kkt = np.zeros((3 + n, 3 + n))
+        kkt[:3, :3], kkt[:3, 3:], kkt[3:, :3] = k, j.T, j
+        return np.asarray(np.linalg.solve(kkt, np.concatenate([f, -c]))[:3])
 
     def power(self, xi: np.ndarray) -> float:
         """Power of the ground forces on the body, sum_e f_e . u_e (<= 0: the ground dissipates)."""
@@ -272,7 +278,8 @@ class GroundTerms:
         return float(np.sum(self.ground.force(u, self.length) * u))
 
 
-def _scales(chain: Chain, ground: GroundModel) -> np.ndarray:
+def force_scales(chain: Chain, ground: GroundModel) -> np.ndarray:
+    """Scales (force, force, torque) of the normalised balance residual: body length x friction."""
     f0 = chain.body_length * float(np.max(ground.coefficients))
     return np.array([f0, f0, f0 * chain.body_length])
 
@@ -429,7 +436,7 @@ def solve_body_velocity(
     n = int(np.prod(batch, dtype=int))
     free = [i for i, a in enumerate(AXES) if a not in fixed_t]
     fixed_idx = [AXES.index(a) for a in fixed_t]
-    scale = _scales(chain, ground)
+    scale = force_scales(chain, ground)
     iters = 1
     w: np.ndarray | None = None
     if ground.is_linear or not free:

@@ -178,13 +178,19 @@ def _node_velocities(model: Model, path: GaitPath, n_steps: int, fixed: tuple[st
     return xi, h
 
 
-def magnus_poses(xi: np.ndarray, h: float) -> np.ndarray:
-    """Poses (n + 1, 3) from g(0) = identity through n 4th-order Magnus steps of length h,
-    xi (n, 2, 3) the body velocities at the two Gauss nodes of each step."""
+def magnus_steps(xi: np.ndarray, h: float) -> np.ndarray:
+    """Relative poses (n, 3) of n 4th-order Magnus steps of length h, xi (n, 2, 3) the body
+    velocities at the two Gauss nodes of each step."""
     x1, x2 = xi[:, 0], xi[:, 1]
     # Magnus (g_dot = g xi): Omega = h/2 (xi1 + xi2) + sqrt(3)/12 h^2 [xi1, xi2]
     omega = 0.5 * h * (x1 + x2) + (math.sqrt(3.0) / 12.0) * h * h * se2_bracket(x1, x2)
-    steps = se2_exp(omega)
+    return se2_exp(omega)
+
+
+def magnus_poses(xi: np.ndarray, h: float) -> np.ndarray:
+    """Poses (n + 1, 3) from g(0) = identity through n 4th-order Magnus steps of length h,
+    xi (n, 2, 3) the body velocities at the two Gauss nodes of each step."""
+    steps = magnus_steps(xi, h)
     g = np.zeros((xi.shape[0] + 1, 3))
     for k in range(xi.shape[0]):
         g[k + 1] = se2_compose(g[k], steps[k])

@@ -23,10 +23,16 @@ from oal_description.arena import load_arena
 from oal_description.chain import closest_on_segments, link_poses, link_segments
 from oal_description.modes import joint_angles
 from oal_description.robot import load_robot
-from oal_gait.mechanics.balance import BalanceError, GroundTerms, solve_body_velocity
+from oal_gait.mechanics.balance import BalanceError, GroundTerms, force_scales, solve_body_velocity
 from oal_gait.mechanics.connection import Model
-from oal_gait.mechanics.reconstruction import TWO_PI, GaitPath, gauss_nodes, se2_compose, se2_exp
-from oal_gait.mechanics.reconstruction import magnus_poses as _magnus
+from oal_gait.mechanics.reconstruction import (
+    TWO_PI,
+    GaitPath,
+    gauss_nodes,
+    magnus_steps,
+    se2_compose,
+    se2_exp,
+)
 from oal_gait.mechanics.rft import CoulombFriction
 from oal_gait.obstacles.post_model import check_side, contact_frame
 
@@ -125,14 +131,13 @@ class _Shapes:
 
 @dataclass(frozen=True)
 class _Feet:
-    """The post against every link at one state: feet, clearances and normals (link axes)."""
+    """The post against every link at one state (index = 0-based link): feet, clearances, normals."""
 
-    gap: np.ndarray  # (L,) clearance of the post to the link's capsule (m); inf: foot at a joint owned
-    link: np.ndarray  # (L,) 0-based link (every link, in order)
-    d: np.ndarray  # (K,) foot offset from the link midpoint toward the head (m)
-    s: np.ndarray  # (K,) foot arc length from the head tip (m)
-    normal: np.ndarray  # (K, 2) unit normal post -> body, in the link's (tangent, normal) axes
-    vertex: np.ndarray  # (K,) the foot is an end of its link (a joint or a tip)
+    gap: np.ndarray  # (L,) clearance of the post to link k's capsule (m); inf: its foot is a joint owned
+    d: np.ndarray  # (L,) foot offset from the link midpoint toward the head (m)
+    s: np.ndarray  # (L,) foot arc length from the head tip (m)
+    normal: np.ndarray  # (L, 2) unit normal post -> body, in the link's (tangent, normal) axes
+    vertex: np.ndarray  # (L,) the foot is an end of its link (a joint or a tip)
 
 
 def _feet(shapes: _Shapes, i: int, g: np.ndarray, post: np.ndarray, rho: float, sign: float,
@@ -157,12 +162,10 @@ def _feet(shapes: _Shapes, i: int, g: np.ndarray, post: np.ndarray, rho: float, 
     nl = np.stack([ca * nb[:, 0] + sa * nb[:, 1], -sa * nb[:, 0] + ca * nb[:, 1]], axis=-1)
     owned = np.ones(t.size, dtype=bool)
     owned[:-1] = t[:-1] < 1.0 - 1e-12
-    k = np.arange(t.size)
     return _Feet(
         gap=np.where(owned, dist - rho, np.inf),
-        link=k,
         d=(0.5 - t) * lengths,
-        s=starts[k] + t * lengths,
+        s=starts[:-1] + t * lengths,
         normal=nl,
         vertex=(t <= 1e-12) | (t >= 1.0 - 1e-12),
     )
@@ -171,7 +174,7 @@ def _feet(shapes: _Shapes, i: int, g: np.ndarray, post: np.ndarray, rho: float, 
 def _rows(terms: GroundTerms, feet: _Feet, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Normal velocity of the feet idx: u = J xi + b (J (k, 3), b (k,), per unit phase)."""
     lk = terms.links
-    k, d = feet.link[idx], feet.d[idx]
+    k, d = idx, feet.d[idx]
     gt = np.stack([lk.c[k], lk.s[k], lk.alpha[k]], axis=-1)
     gn = np.stack([-lk.s[k], lk.c[k], lk.beta[k] + d], axis=-1)
     nt, nn = feet.normal[idx, 0], feet.normal[idx, 1]
@@ -184,15 +187,20 @@ def _kkt_newton(terms: GroundTerms, j: np.ndarray, c: np.ndarray, xi: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray, bool]:
     """Solve W(xi) + J^T lam = 0, J xi + c = 0; returns xi, lam, converged.
 
-    Damped Newton; where it stalls on the friction's kinks (an element near rest, regularised
-    over eps) it is restarted on a continuation eps x 100, x 10, x 1, each from the last."""
+    Isotropic dry ground: the constrained minimiser of the dissipation (:func:`_min_dissipation`).
+    Otherwise a damped Newton on the residual; where it stalls on the friction's kinks (an element
+    near rest, regularised over eps) it restarts from the constrained viscous solution, then on a
+    continuation eps x 100, x 10, x 1, each from the last."""
     g = terms.ground
     if isinstance(g, CoulombFriction) and g.mu_t == g.mu_n:
         return _min_dissipation(terms, j, c, xi, scale)
     xi1, lam, ok = _kkt_newton_once(terms, j, c, xi, scale)
     if ok or not isinstance(terms.ground, CoulombFriction):
         return xi1, lam, ok
-    x = _viscous_kkt(terms, j, c)
+    try:
+        x = terms.viscous_guess(j, c)
+    except np.linalg.LinAlgError:
+        x = terms.viscous_guess()
     xi1, lam, ok = _kkt_newton_once(terms, j, c, x, scale)
     if ok:
         return xi1, lam, ok
@@ -265,20 +273,6 @@ def _min_dissipation(terms: GroundTerms, j: np.ndarray, c: np.ndarray, xi: np.nd
             break
         xi, r = xn, rn
     return xi, lam, float(np.max(np.abs(res / scale))) <= STALL_TOL
-
-
-def _viscous_kkt(terms: GroundTerms, j: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """Body velocity of the same constrained balance on linear drag of the same coefficients."""
-    lg = (terms.length[:, None] * terms.ground.coefficients)[:, :, None] * terms.g
-    kmat = -np.einsum("eki,ekj->ij", terms.g, lg)
-    f = -np.einsum("eki,ek->i", lg, terms.h)
-    k = j.shape[0]
-    kk = np.zeros((3 + k, 3 + k))
-    kk[:3, :3], kk[:3, 3:], kk[3:, :3] = kmat, j.T, j
-    try:
-        return np.asarray(np.linalg.solve(kk, -np.concatenate([f, c]))[:3])
-    except np.linalg.LinAlgError:
-        return terms.viscous_guess()
 
 
 def _kkt_newton_once(terms: GroundTerms, j: np.ndarray, c: np.ndarray, xi: np.ndarray, scale: np.ndarray
@@ -433,11 +427,10 @@ def closed_cycle(
         free = solve_body_velocity(chain, ground, r_nodes, wd_nodes @ model.basis.T, "com-mean").xi
     except BalanceError as e:
         raise CycleError(f"the force balance failed on free ground: {e}") from None
-    free_steps = np.array([_magnus(free[k : k + 1], h)[1] for k in range(n_steps)])
+    free_steps = magnus_steps(free, h)
     body = float(chain.body_length)
     starts, lengths = link_starts(model), chain.link_lengths
-    scale = np.array([body * float(np.max(ground.coefficients))] * 2
-                     + [body * body * float(np.max(ground.coefficients))])
+    scale = force_scales(chain, ground)
 
     # the post touches link i0's midpoint on its side in the starting shape, frame at the origin
     k0 = i0 - 1
@@ -446,14 +439,14 @@ def closed_cycle(
     post = mid0 + sign * rho * np.array([-math.sin(a0), math.cos(a0)])
     start_feet = _feet(ends, 0, np.zeros(3), post, rho, sign, starts, lengths)
     if np.any(start_feet.gap < -1e-9):
-        k = int(start_feet.link[np.argmin(start_feet.gap)]) + 1
+        k = int(np.argmin(start_feet.gap)) + 1
         raise CycleError(f"a post touching link {i0} on the {side} at phase {phase:g} would be "
                          f"{-1000 * start_feet.gap.min():.1f} mm inside link {k}")
 
     cen = np.zeros((n_steps + 1, 3))
     gap = np.full(n_steps + 1, float(start_feet.gap.min()))
     in_contact = np.zeros(n_steps, dtype=bool)
-    s_first = [float(start_feet.s[start_feet.link == k0][0])]
+    s_first = [float(start_feet.s[k0])]
     react: list[float] = []
     first_open, end, joint_steps = True, "cycle end", 0
     prev: tuple[int, ...] = ()
