@@ -170,9 +170,13 @@ def test_server_restart_is_detected_and_the_client_reconnects(restart_clock):
     assert len(after) >= 60  # the re-handshake brings the unicast stream back (120 frames follow the restart)
     assert client.stats.dropped == 0
     compare(server, got)
-    # The clock mapping follows the new clock: mid-exposure stays just before arrival.
-    for rf in after:
-        assert 0 <= rf.arrival_ns - rf.mid_exposure_ns < 0.2e9
+    # The clock mapping follows the new clock: mid-exposure stays just before arrival. A mapping
+    # left on the old clock puts every frame after the restart ~0.7 s early (its elapsed time and
+    # the pause); a loaded machine can stall the client a few hundred ms for a burst of frames
+    # (seen: 0.35 s in CI), so the bound is on the median, and every frame stays within 1 s.
+    lags = np.array([rf.arrival_ns - rf.mid_exposure_ns for rf in after])
+    assert np.all(lags >= 0) and np.all(lags < 1e9)
+    assert np.median(lags) < 0.2e9
 
 
 def test_recorded_csv_source(tmp_path):
