@@ -117,6 +117,12 @@ class WorldState:
 MAX_SPLIT_DEPTH = 6
 MAX_SNAP_MOVES = 40
 MAX_JOINT_STEP_RAD = 0.25
+#: A half step whose largest joint turn is at least SNAP_RATIO of the failed full step's (and at
+#: least SNAP_MIN_RAD) moves as far in half the time: a snap (no split resolves it)
+SNAP_RATIO = 0.8
+SNAP_MIN_RAD = 0.05
+#: A damped move through a snap turns no joint more than this fraction of MAX_JOINT_STEP_RAD
+SNAP_MOVE_FRACTION = 1.0
 
 #: Default contact compliance (m/N): a post pushing with the whole body's friction force
 #: (about 3 N for 0.77 kg on mu 0.4) sits 0.03 mm deep.
@@ -438,9 +444,19 @@ class World:
         return self._advance(r0, r, rdot, goal, float(dt), 0)
 
     def _advance(
-        self, r0: np.ndarray, r_mid: np.ndarray, rdot: np.ndarray, goal: np.ndarray, dt: float, depth: int
+        self,
+        r0: np.ndarray,
+        r_mid: np.ndarray,
+        rdot: np.ndarray,
+        goal: np.ndarray,
+        dt: float,
+        depth: int,
+        parent_move: float = math.inf,
     ) -> StepResult:
-        """One step, or two half steps when its linearisation does not hold (module doc)."""
+        """One step, or two half steps when its linearisation does not hold (module doc).
+
+        ``parent_move`` is the largest joint turn of the failed step this one halves: a half
+        step that turns a joint as far (SNAP_RATIO) is a snap, which no split resolves."""
         st = self.state
         saved = (st.pose.copy(), st.r.copy(), st.setpoint.copy(), st.t, st.xi.copy(), self._end_cache)
         res, ok = self._solve_once(r0, r_mid, rdot, goal, dt)
@@ -449,7 +465,9 @@ class World:
         if depth >= MAX_SPLIT_DEPTH and self.servo.stiff:  # a prescribed shape that does not fit
             self.split_steps += 1
             return res
-        if depth >= MAX_SPLIT_DEPTH:
+        move = float(np.max(np.abs(res.rdot))) * dt
+        snap = move >= SNAP_MIN_RAD and move >= SNAP_RATIO * parent_move and not self.servo.stiff
+        if depth >= MAX_SPLIT_DEPTH or snap:
             # no step is short enough: a servo snapped (a quasi-static jump at one instant). Follow
             # the jump in damped moves toward the equilibrium of the same set points, each a
             # fraction of the solved motion, re-linearised where it ends (the time does not advance)
@@ -468,9 +486,9 @@ class World:
         sp0 = st.setpoint.copy()
         h = 0.5 * dt
         half_goal = 0.5 * (sp0 + goal) if not self.servo.stiff else r0 + h * rdot
-        self._advance(r0, r0 + 0.5 * (r_mid - r0), rdot, half_goal, h, depth + 1)
+        self._advance(r0, r0 + 0.5 * (r_mid - r0), rdot, half_goal, h, depth + 1, move)
         r1 = r0 + h * rdot if self.servo.stiff else r0 + (r_mid - r0)
-        return self._advance(r1, r1 + 0.5 * (r_mid - r0), rdot, goal, h, depth + 1)
+        return self._advance(r1, r1 + 0.5 * (r_mid - r0), rdot, goal, h, depth + 1, move)
 
     def _solve_once(
         self,
@@ -505,8 +523,8 @@ class World:
         force = sol.contact_force
         contact_power = float(force @ (g_c @ xi + h_c @ qd)) if m else 0.0
         move = float(np.max(np.abs(dt * qd)))
-        if damped and move > 0.5 * MAX_JOINT_STEP_RAD:  # a fraction of a snap (see _advance)
-            frac = 0.5 * MAX_JOINT_STEP_RAD / move
+        if damped and move > SNAP_MOVE_FRACTION * MAX_JOINT_STEP_RAD:  # a fraction of a snap (see _advance)
+            frac = SNAP_MOVE_FRACTION * MAX_JOINT_STEP_RAD / move
             xi, qd = frac * xi, frac * qd
         pose0 = st.pose.copy()
         st.pose = compose(st.pose, se2_exp(xi, dt))
