@@ -73,6 +73,26 @@ def test_shape_velocity_is_the_derivative_of_element_positions(frame):
     np.testing.assert_allclose(pts.x, ref.x, atol=1e-15)
 
 
+@pytest.mark.parametrize("frame", ["head", "com-mean", "link:3", "tail"])
+def test_shape_jacobian_is_the_derivative_of_link_poses(frame):
+    """link_shape_jacobian: each joint's column is the central difference of link_poses in that joint."""
+    c = ch.Chain.from_robot()
+    r = RNG.uniform(-1.2, 1.2, (3, c.n_joints))
+    poses, v, om = ch.link_shape_jacobian(c, r, frame)
+    assert v.shape == (3, c.n_links, c.n_joints, 2) and om.shape == (3, c.n_links, c.n_joints)
+    h = 1e-6
+    for j in range(c.n_joints):
+        e = np.zeros(c.n_joints)
+        e[j] = h
+        pp, pm = ch.link_poses(c, r + e, frame), ch.link_poses(c, r - e, frame)
+        np.testing.assert_allclose(v[..., j, 0], (pp.x - pm.x) / (2 * h), atol=1e-8)
+        np.testing.assert_allclose(v[..., j, 1], (pp.y - pm.y) / (2 * h), atol=1e-8)
+        np.testing.assert_allclose(om[..., j], (pp.angle - pm.angle) / (2 * h), atol=1e-8)
+    ref = ch.link_poses(c, r, frame)
+    np.testing.assert_allclose(poses.x, ref.x, atol=1e-15)
+    np.testing.assert_allclose(poses.angle, ref.angle, atol=1e-15)
+
+
 def test_world_placement_consistent_across_frames():
     c = ch.Chain.equal(5)
     r = RNG.uniform(-1, 1, c.n_joints)

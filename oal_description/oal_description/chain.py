@@ -137,14 +137,21 @@ _J = np.array([[0.0, -1.0], [1.0, 0.0]])  # rotation by +90 degrees
 
 def _perp(v: np.ndarray) -> np.ndarray:
     """J v: v rotated by +90 degrees (last axis = 2)."""
-    return np.stack([-v[..., 1], v[..., 0]], axis=-1)
+    out = np.empty(v.shape)
+    out[..., 0] = -v[..., 1]
+    out[..., 1] = v[..., 0]
+    return out
 
 
 def _rotate(v: np.ndarray, angle: np.ndarray) -> np.ndarray:
     """R(angle) v for v (..., n, 2) and angle (...,) broadcast over n."""
     c = np.cos(angle)[..., None]
     s = np.sin(angle)[..., None]
-    return np.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1]], axis=-1)
+    x, y = v[..., 0], v[..., 1]
+    out = np.empty(np.broadcast_shapes(v.shape, c.shape + (2,)))
+    out[..., 0] = c * x - s * y
+    out[..., 1] = s * x + c * y
+    return out
 
 
 def check_joint_angles(chain: Chain, r: np.ndarray, name: str = "joint angles") -> np.ndarray:
@@ -155,12 +162,6 @@ def check_joint_angles(chain: Chain, r: np.ndarray, name: str = "joint angles") 
     if not np.all(np.isfinite(r)):
         raise ChainError(f"{name} contain NaN or infinite values")
     return r
-
-
-def _exclusive_cumsum(x: np.ndarray, axis: int) -> np.ndarray:
-    c = np.cumsum(x, axis=axis)
-    zero = np.zeros_like(np.take(x, [0], axis=axis))
-    return np.concatenate([zero, np.take(c, np.arange(x.shape[axis] - 1), axis=axis)], axis=axis)
 
 
 @dataclass(frozen=True)
@@ -174,11 +175,15 @@ class _HeadKinematics:
 
 def _head_kinematics(chain: Chain, r: np.ndarray) -> _HeadKinematics:
     lengths = chain.link_lengths
-    zeros = np.zeros(r.shape[:-1] + (1,))
-    theta = np.concatenate([zeros, np.cumsum(r, axis=-1)], axis=-1)
-    u = np.stack([np.cos(theta), np.sin(theta)], axis=-1)
-    step = lengths[:, None] * u  # (..., L, 2): head end minus tail end of each link
-    front = np.array([lengths[0] / 2.0, 0.0]) - _exclusive_cumsum(step, axis=-2)  # head end of each link
+    theta = np.zeros(r.shape[:-1] + (lengths.shape[0],))
+    np.cumsum(r, axis=-1, out=theta[..., 1:])
+    step = np.empty(theta.shape + (2,))  # (..., L, 2): head end minus tail end of each link
+    np.multiply(lengths, np.cos(theta), out=step[..., 0])
+    np.multiply(lengths, np.sin(theta), out=step[..., 1])
+    front = np.empty(step.shape)  # head end of each link
+    front[..., 0, 0], front[..., 0, 1] = lengths[0] / 2.0, 0.0
+    np.cumsum(step[..., :-1, :], axis=-2, out=front[..., 1:, :])
+    front[..., 1:, :] = front[..., :1, :] - front[..., 1:, :]
     mid = front - 0.5 * step
     joints = front[..., 1:, :]
     return _HeadKinematics(theta, mid, joints)
@@ -297,6 +302,35 @@ def link_shape_velocity(
     v = _rotate(mid_dot - origin_dot[..., None, :], -angle) - angle_dot[..., None, None] * _perp(p)
     poses = LinkPoses(p[..., 0], p[..., 1], kin.theta - angle[..., None])
     return poses, v, theta_dot - angle_dot[..., None]
+
+
+def link_shape_jacobian(
+    chain: Chain, r: np.ndarray, frame: str | FrameSpec = "head"
+) -> tuple[LinkPoses, np.ndarray, np.ndarray]:
+    """Links in the frame and, per unit rate of each joint, their midpoint velocities (..., L, J, 2)
+    and angular rates (..., L, J): :func:`link_shape_velocity` at every unit joint rate at once.
+
+    Joint j turns every link behind it about the joint's position P_j, so in the head frame
+    d mid_k / d r_j = J (mid_k - P_j) and d theta_k / d r_j = 1 for k > j, 0 otherwise."""
+    r = check_joint_angles(chain, r)
+    spec = parse_frame(frame, chain.n_links)
+    kin = _head_kinematics(chain, r)
+    n_l = chain.n_links
+    behind = (np.arange(n_l)[:, None] > np.arange(n_l - 1)[None, :]).astype(float)  # (L, J)
+    mid_dot = behind[..., None] * _perp(kin.mid[..., :, None, :] - kin.joints[..., None, :, :])
+    if spec.link is not None:
+        origin_dot, angle_dot = mid_dot[..., spec.link - 1, :, :], behind[spec.link - 1]
+    else:
+        w = chain.link_lengths / chain.body_length
+        origin_dot, angle_dot = np.einsum("...kji,k->...ji", mid_dot, w), w @ behind
+    origin, angle = _frame_in_head(chain, kin, spec)
+    p = _to_frame(kin, origin, angle, kin.mid)
+    c, s = np.cos(angle)[..., None, None], np.sin(angle)[..., None, None]
+    d = mid_dot - origin_dot[..., None, :, :]
+    turn = _perp(p)[..., :, None, :] * angle_dot[..., None]  # (..., L, J, 2)
+    v = np.stack([c * d[..., 0] + s * d[..., 1], c * d[..., 1] - s * d[..., 0]], axis=-1) - turn
+    poses = LinkPoses(p[..., 0], p[..., 1], kin.theta - angle[..., None])
+    return poses, v, np.broadcast_to(behind - angle_dot, v.shape[:-1])
 
 
 def element_shape_velocity(

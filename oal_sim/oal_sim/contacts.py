@@ -61,30 +61,32 @@ def _unit(v: np.ndarray, fallback: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def post_contacts(a: np.ndarray, b: np.ndarray, half_width: float, posts: np.ndarray, radius: float,
                   margin: float) -> ContactSet:
     """Link-vs-post contacts with gap < margin (the dropped ones: docs/simulator.md)."""
-    n_links = a.shape[0]
     if posts.shape[0] == 0:
         return ContactSet.empty()
-    lo = np.minimum(a, b).min(axis=0) - (half_width + radius + margin)
-    hi = np.maximum(a, b).max(axis=0) + (half_width + radius + margin)
-    near = np.flatnonzero(np.all((posts >= lo) & (posts <= hi), axis=1))
+    reach = half_width + radius + margin
+    ends = np.concatenate([a, b])
+    lo, hi = ends.min(axis=0) - reach, ends.max(axis=0) + reach
+    px, py = posts[:, 0], posts[:, 1]
+    near = np.flatnonzero((px >= lo[0]) & (px <= hi[0]) & (py >= lo[1]) & (py <= hi[1]))
     if near.size == 0:
         return ContactSet.empty()
     c = posts[near]
     t, q = closest_on_segments(c, a, b)  # (L, K)
+    rel = q - c[None, :, :]
+    gap = np.hypot(rel[..., 0], rel[..., 1]) - half_width - radius
+    keep = gap < margin
+    keep[:-1] &= t[:-1] < 1.0 - 1e-12  # a joint's post is the next link's (its t = 0)
+    li, ki = np.nonzero(keep)
+    if li.size == 0:
+        return ContactSet.empty()
     ab = b - a
     lengths = np.hypot(ab[:, 0], ab[:, 1])
-    rel = q - c[None, :, :]
-    d = np.hypot(rel[..., 0], rel[..., 1])
-    gap = d - half_width - radius
-    keep = gap < margin
-    keep &= ~((t >= 1.0 - 1e-12) & (np.arange(n_links)[:, None] < n_links - 1))
-    li, ki = np.nonzero(keep)
     # a centre on the midline (deep penetration) falls back to the link's left normal
     left = np.stack([-ab[li, 1], ab[li, 0]], axis=1) / np.maximum(lengths[li], _EPS)[:, None]
     _, n = _unit(rel[li, ki], left)
     return ContactSet(
-        link_index=li.astype(int), s=t[li, ki] * lengths[li], kind=np.full(li.size, POST),
-        obstacle=near[ki].astype(int), gap=gap[li, ki], normal=n, point=q[li, ki],
+        link_index=li, s=t[li, ki] * lengths[li], kind=np.full(li.size, POST),
+        obstacle=near[ki], gap=gap[li, ki], normal=n, point=q[li, ki],
     )
 
 

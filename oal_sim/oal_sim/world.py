@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from oal_description.arena import Arena
-from oal_description.chain import Chain, FrameSpec, link_poses, link_shape_velocity, parse_frame
+from oal_description.chain import Chain, FrameSpec, link_poses, link_shape_jacobian, parse_frame
 from oal_description.robot import Robot
 from oal_gait.gaits.schedule import raised_cosine
 from oal_gait.mechanics.rft import CoulombFriction, GroundModel, ViscousDrag, ground_from_name
@@ -254,11 +254,13 @@ class World:
         lp = link_poses(self.chain, r, self.frame)
         c, s = math.cos(pose[2]), math.sin(pose[2])
         ang = lp.angle + pose[2]
-        mx = pose[0] + c * lp.x - s * lp.y
-        my = pose[1] + s * lp.x + c * lp.y
         half = 0.5 * self.chain.link_lengths
-        u = np.stack([np.cos(ang), np.sin(ang)], axis=-1) * half[:, None]
-        mid = np.stack([mx, my], axis=-1)
+        mid = np.empty((ang.shape[0], 2))
+        mid[:, 0] = pose[0] + c * lp.x - s * lp.y
+        mid[:, 1] = pose[1] + s * lp.x + c * lp.y
+        u = np.empty_like(mid)
+        u[:, 0] = half * np.cos(ang)
+        u[:, 1] = half * np.sin(ang)
         return mid + u, mid - u
 
     def link_poses(self) -> np.ndarray:
@@ -341,23 +343,18 @@ class World:
     def _link_velocity_matrices(self, shapes: np.ndarray) -> np.ndarray:
         """(S, L, 3, 3 + J): link_velocity_matrix at each of the shapes (S, J), in one chain evaluation."""
         nj, nl = self.chain.n_joints, self.chain.n_links
-        n_s = shapes.shape[0]
-        poses, v, om = link_shape_velocity(
-            self.chain, np.repeat(shapes, nj, axis=0), np.tile(np.eye(nj), (n_s, 1)), self.frame
-        )
-        ang = poses.angle.reshape(n_s, nj, nl)[:, 0]
-        c, s = np.cos(ang), np.sin(ang)  # (S, L)
-        px, py = poses.x.reshape(n_s, nj, nl)[:, 0], poses.y.reshape(n_s, nj, nl)[:, 0]
-        out = np.zeros((n_s, nl, 3, 3 + nj))
+        poses, v, om = link_shape_jacobian(self.chain, shapes, self.frame)  # (S, L), (S, L, J, 2), (S, L, J)
+        c, s = np.cos(poses.angle), np.sin(poses.angle)  # (S, L)
+        px, py = poses.x, poses.y
+        out = np.zeros((shapes.shape[0], nl, 3, 3 + nj))
         out[:, :, 0, 0], out[:, :, 0, 1], out[:, :, 0, 2] = c, s, s * px - c * py
         out[:, :, 1, 0], out[:, :, 1, 1], out[:, :, 1, 2] = -s, c, c * px + s * py
         out[:, :, 2, 2] = 1.0
-        v = v.reshape(n_s, nj, nl, 2)  # per unit joint rate
-        vx, vy = v[..., 0], v[..., 1]
-        cj, sj = c[:, None, :], s[:, None, :]
-        out[:, :, 0, 3:] = (cj * vx + sj * vy).transpose(0, 2, 1)
-        out[:, :, 1, 3:] = (cj * vy - sj * vx).transpose(0, 2, 1)
-        out[:, :, 2, 3:] = om.reshape(n_s, nj, nl).transpose(0, 2, 1)
+        vx, vy = v[..., 0], v[..., 1]  # per unit joint rate
+        cj, sj = c[..., None], s[..., None]
+        out[:, :, 0, 3:] = cj * vx + sj * vy
+        out[:, :, 1, 3:] = cj * vy - sj * vx
+        out[:, :, 2, 3:] = om
         return out
 
     def _gap_jacobian(
@@ -537,9 +534,8 @@ class World:
         # the gaps were linearised at the start: accept the step if the end state is out of the
         # obstacles up to the contact springs' depth c * force (+ penetration_tol) and no joint
         # turned more than MAX_JOINT_STEP_RAD (a snap through a yielding servo is split)
-        depth_ok = not len(end) or end.gap.min() >= -(
-            self.compliance * (force.max() if m else 0.0) + self.penetration_tol
-        )
+        allowed = self.compliance * (force.max() if m else 0.0) + self.penetration_tol
+        depth_ok = not len(end) or end.gap.min() >= -allowed
         ok = depth_ok and move <= MAX_JOINT_STEP_RAD
         if damped and not ok and not depth_ok:  # a damped move that penetrates: take a quarter of it
             st.pose = compose(pose0, se2_exp(0.25 * xi, dt))
