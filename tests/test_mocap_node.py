@@ -189,7 +189,16 @@ def test_installed_bridge_orders_unlabeled_markers(ros, tmp_path):
         ros, tmp_path, cfg, want=150, marker_set="", initial_head_direction=[1.0, 0.0]
     )
     _check_against_sent(server, clouds, poses, labeled=False)
-    assert int(_diag(diags[-1])["unordered_frames"]) == 0
+    # With no history, markers are ordered from a frame that shows all of them (chain_order), so
+    # the frames the bridge gets before its first complete one stay unordered; the bridge starts on
+    # whichever frame arrives first, which can be an occluded one. After that continuity keeps the
+    # order: no more unordered frames than the longest run of sent frames missing a marker.
+    runs, run = [0], 0
+    for sent in (e for e in server.log if e.sent):
+        run = run + 1 if not np.all(sent.valid) else 0
+        runs.append(run)
+    assert int(_diag(diags[-1])["unordered_frames"]) <= max(runs)
+    assert max(runs) <= 3  # the seeded occlusions leave complete frames often
 
 
 def test_bad_parameter_is_refused_with_a_reason(tmp_path):
