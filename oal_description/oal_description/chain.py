@@ -292,8 +292,28 @@ def link_shape_velocity(
     r = check_joint_angles(chain, r)
     rdot = check_joint_angles(chain, rdot, "joint velocities")
     r, rdot = np.broadcast_arrays(r, rdot)
-    spec = parse_frame(frame, chain.n_links)
+    return _shape_velocity(chain, _head_kinematics(chain, r), parse_frame(frame, chain.n_links), rdot)
+
+
+def link_shape_jacobian(
+    chain: Chain, r: np.ndarray, frame: str | FrameSpec = "head"
+) -> tuple[LinkPoses, np.ndarray, np.ndarray]:
+    """Links in the frame and, per unit rate of each joint, their midpoint velocities (..., L, J, 2)
+    and angular rates (..., L, J): :func:`link_shape_velocity` at every unit joint rate at once,
+    with the chain's geometry evaluated once (the unit rates broadcast over it)."""
+    r = check_joint_angles(chain, r)
     kin = _head_kinematics(chain, r)
+    one = _HeadKinematics(kin.theta[..., None, :], kin.mid[..., None, :, :], kin.joints[..., None, :, :])
+    poses, v, om = _shape_velocity(chain, one, parse_frame(frame, chain.n_links), np.eye(chain.n_joints))
+    v = np.swapaxes(v, -3, -2)  # (..., J, L, 2) -> (..., L, J, 2)
+    om = np.swapaxes(np.broadcast_to(om, v.shape[:-3] + om.shape[-2:]), -1, -2)
+    return LinkPoses(poses.x[..., 0, :], poses.y[..., 0, :], poses.angle[..., 0, :]), v, om
+
+
+def _shape_velocity(
+    chain: Chain, kin: _HeadKinematics, spec: FrameSpec, rdot: np.ndarray
+) -> tuple[LinkPoses, np.ndarray, np.ndarray]:
+    """link_shape_velocity from the head-frame geometry ``kin`` (broadcast against rdot)."""
     theta_dot, s = _link_rates(chain, kin, rdot)
     origin, angle = _frame_in_head(chain, kin, spec)
     origin_dot, angle_dot = _frame_rates_in_head(chain, kin, spec, theta_dot, s)
@@ -302,35 +322,6 @@ def link_shape_velocity(
     v = _rotate(mid_dot - origin_dot[..., None, :], -angle) - angle_dot[..., None, None] * _perp(p)
     poses = LinkPoses(p[..., 0], p[..., 1], kin.theta - angle[..., None])
     return poses, v, theta_dot - angle_dot[..., None]
-
-
-def link_shape_jacobian(
-    chain: Chain, r: np.ndarray, frame: str | FrameSpec = "head"
-) -> tuple[LinkPoses, np.ndarray, np.ndarray]:
-    """Links in the frame and, per unit rate of each joint, their midpoint velocities (..., L, J, 2)
-    and angular rates (..., L, J): :func:`link_shape_velocity` at every unit joint rate at once.
-
-    Joint j turns every link behind it about the joint's position P_j, so in the head frame
-    d mid_k / d r_j = J (mid_k - P_j) and d theta_k / d r_j = 1 for k > j, 0 otherwise."""
-    r = check_joint_angles(chain, r)
-    spec = parse_frame(frame, chain.n_links)
-    kin = _head_kinematics(chain, r)
-    n_l = chain.n_links
-    behind = (np.arange(n_l)[:, None] > np.arange(n_l - 1)[None, :]).astype(float)  # (L, J)
-    mid_dot = behind[..., None] * _perp(kin.mid[..., :, None, :] - kin.joints[..., None, :, :])
-    if spec.link is not None:
-        origin_dot, angle_dot = mid_dot[..., spec.link - 1, :, :], behind[spec.link - 1]
-    else:
-        w = chain.link_lengths / chain.body_length
-        origin_dot, angle_dot = np.einsum("...kji,k->...ji", mid_dot, w), w @ behind
-    origin, angle = _frame_in_head(chain, kin, spec)
-    p = _to_frame(kin, origin, angle, kin.mid)
-    c, s = np.cos(angle)[..., None, None], np.sin(angle)[..., None, None]
-    d = mid_dot - origin_dot[..., None, :, :]
-    turn = _perp(p)[..., :, None, :] * angle_dot[..., None]  # (..., L, J, 2)
-    v = np.stack([c * d[..., 0] + s * d[..., 1], c * d[..., 1] - s * d[..., 0]], axis=-1) - turn
-    poses = LinkPoses(p[..., 0], p[..., 1], kin.theta - angle[..., None])
-    return poses, v, np.broadcast_to(behind - angle_dot, v.shape[:-1])
 
 
 def element_shape_velocity(

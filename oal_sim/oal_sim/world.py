@@ -121,8 +121,6 @@ MAX_JOINT_STEP_RAD = 0.25
 #: least SNAP_MIN_RAD) moves as far in half the time: a snap (no split resolves it)
 SNAP_RATIO = 0.8
 SNAP_MIN_RAD = 0.05
-#: A damped move through a snap turns no joint more than this fraction of MAX_JOINT_STEP_RAD
-SNAP_MOVE_FRACTION = 1.0
 
 #: Default contact compliance (m/N): a post pushing with the whole body's friction force
 #: (about 3 N for 0.77 kg on mu 0.4) sits 0.03 mm deep.
@@ -520,8 +518,8 @@ class World:
         force = sol.contact_force
         contact_power = float(force @ (g_c @ xi + h_c @ qd)) if m else 0.0
         move = float(np.max(np.abs(dt * qd)))
-        if damped and move > SNAP_MOVE_FRACTION * MAX_JOINT_STEP_RAD:  # a fraction of a snap (see _advance)
-            frac = SNAP_MOVE_FRACTION * MAX_JOINT_STEP_RAD / move
+        if damped and move > MAX_JOINT_STEP_RAD:  # a fraction of a snap, as far as a step may turn
+            frac = MAX_JOINT_STEP_RAD / move
             xi, qd = frac * xi, frac * qd
         pose0 = st.pose.copy()
         st.pose = compose(st.pose, se2_exp(xi, dt))
