@@ -11,6 +11,7 @@
   <exec_depend>oal_gait</exec_depend>
   <exec_depend>oal_driver</exec_depend>
   <exec_depend>oal_tracking</exec_depend>
+  <exec_depend>oal_control</exec_depend>
   <exec_depend>oal_sim</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

@@ -9,15 +9,18 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("oal_description", "oal_gait", "oal_driver", "oal_tracking", "oal_sim", "oal_bringup")
+PACKAGES = (
+    "oal_description", "oal_gait", "oal_driver", "oal_tracking", "oal_control", "oal_sim", "oal_bringup",
+)
 # What each package may import of the project (besides itself); docs/architecture.md draws it.
 ALLOWED = {
     "oal_description": set(),
     "oal_gait": {"oal_description"},
     "oal_driver": {"oal_description"},
     "oal_tracking": {"oal_description", "oal_gait"},
-    "oal_sim": {"oal_description", "oal_gait", "oal_driver", "oal_tracking"},
-    "oal_bringup": {"oal_description", "oal_gait", "oal_driver", "oal_tracking", "oal_sim"},
+    "oal_control": {"oal_description", "oal_gait", "oal_tracking"},
+    "oal_sim": {"oal_description", "oal_gait", "oal_driver", "oal_tracking", "oal_control"},
+    "oal_bringup": {"oal_description", "oal_gait", "oal_driver", "oal_tracking", "oal_control", "oal_sim"},
 }
 
 

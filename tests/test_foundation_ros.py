@@ -11,6 +11,10 @@ import pytest
 
 from support.ros import INSTALL, installed_executable, running, spin_until, workspace_env
 
+PACKAGES = (
+    "oal_description", "oal_gait", "oal_driver", "oal_tracking", "oal_control", "oal_sim", "oal_bringup",
+)
+
 pytestmark = pytest.mark.ros
 
 PUBLISHER = textwrap.dedent(
@@ -68,7 +72,7 @@ def test_joint_state_crosses_processes_over_fast_dds():
 
 
 def test_workspace_has_every_package_installed():
-    for pkg in ("oal_description", "oal_gait", "oal_driver", "oal_tracking", "oal_sim", "oal_bringup"):
+    for pkg in PACKAGES:
         assert (INSTALL / pkg / "share" / "ament_index" / "resource_index" / "packages" / pkg).is_file()
         assert (INSTALL / pkg / "share" / pkg / "package.xml").is_file()
     assert (INSTALL / "oal_description" / "share" / "oal_description" / "config" / "robot.yaml").is_file()

@@ -12,7 +12,9 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ["oal_description", "oal_gait", "oal_driver", "oal_tracking", "oal_sim", "oal_bringup"]
+PACKAGES = [
+    "oal_description", "oal_gait", "oal_driver", "oal_tracking", "oal_control", "oal_sim", "oal_bringup",
+]
 #: import name -> rosdep key. The python3-* keys were looked up in rosdistro's rosdep/python.yaml
 #: (python3-matplotlib excepted: not looked up); the ROS packages are released for Jazzy
 #: (dynamixel_sdk: ROBOTIS's ROS 2 package, ros-jazzy-dynamixel-sdk, which installs the Python module).

@@ -8,8 +8,8 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +19,7 @@ from oal_description.arena import load_arena
 from oal_description.robot import load_robot
 from oal_gait.gaits.library import find_gait
 from oal_sim.bootstrap import RESAMPLES, Summary, interval_overlaps, paired_difference, summarize
+from oal_sim.cluster import map_ordered
 from oal_sim.lcp import ContactSolveError
 from oal_sim.world import ShapeDrive, World, simulate_gait
 
@@ -146,11 +147,7 @@ def _run_trial(spec: TrialSpec, settings: Settings) -> dict[str, Any]:
 
 def run_trials(specs: Sequence[TrialSpec], settings: Settings) -> list[dict[str, Any]]:
     """Every trial, in order, across ``settings.jobs`` worker processes."""
-    if settings.jobs <= 1 or len(specs) <= 1:
-        return [run_trial(s, settings) for s in specs]
-    # one trial per task: trials differ 10x in cost (dense posts), so no worker is left with a heavy chunk
-    with ProcessPoolExecutor(max_workers=settings.jobs) as pool:
-        return list(pool.map(run_trial, specs, [settings] * len(specs)))
+    return map_ordered(partial(run_trial, settings=settings), specs, workers=settings.jobs, label="study")
 
 
 # ----------------------------------------------------------------------------- evaluation helpers

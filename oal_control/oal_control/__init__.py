@@ -1,0 +1,1 @@
+"""Closed-loop obstacle-aided locomotion: perception of the posts, decision, the controller node."""

@@ -1,0 +1,1 @@
+"""Subcommands this package contributes to the `oal` tool (one module each)."""
