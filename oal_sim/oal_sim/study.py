@@ -64,19 +64,22 @@ DISPLACEMENT = "mean_displacement_per_cycle_bl"
 
 
 class StudyError(ValueError):
-    """Bad study request (unknown id, seed count, jobs)."""
+    """Bad study request (unknown id, seed count, workers)."""
 
 
 @dataclass(frozen=True)
 class Settings:
-    """How each trial is run (the paper's protocol where it has one) and how many processes."""
+    """How each trial is run (the paper's protocol where it has one) and where: ``jobs`` Dask
+    workers on this machine (1: in this process), or the cluster at ``scheduler``."""
 
     cycles: int = 3
     period_s: float = 4.0
     steps_per_cycle: int = 100
     ground: str = "coulomb"
-    jobs: int = field(default_factory=lambda: os.cpu_count() or 1)
+    jobs: int = field(default_factory=lambda: os.cpu_count() or 1)  # workers (processes of one thread)
     resamples: int = RESAMPLES
+    scheduler: str | None = None  # address of an existing Dask scheduler (None: a local cluster)
+    progress: bool | None = None  # progress bar on stderr (None: when it is a terminal)
 
 
 @dataclass(frozen=True)
@@ -123,20 +126,23 @@ class PhaseShifted:
         return np.asarray(self.evaluator.joint_rates(np.asarray(phase, dtype=float) + self.shift))
 
 
-def run_trial(spec: TrialSpec, settings: Settings) -> dict[str, Any]:
-    """One simulated trial; its summary, or {"error": ...} if the simulation failed (reported)."""
+def run_trial(spec: TrialSpec, settings: Settings, evaluator: Any | None = None) -> dict[str, Any]:
+    """One simulated trial; its summary, or {"error": ...} if the simulation failed (reported).
+    ``evaluator``: run this gait evaluator instead of the library gait ``spec.gait`` names (a design
+    candidate; the spec's name then only labels it)."""
     try:
-        return _run_trial(spec, settings)
+        return _run_trial(spec, settings, evaluator)
     except ContactSolveError as exc:
         return {**asdict(spec), "error": str(exc)}
 
 
-def _run_trial(spec: TrialSpec, settings: Settings) -> dict[str, Any]:
+def _run_trial(spec: TrialSpec, settings: Settings, evaluator: Any | None = None) -> dict[str, Any]:
     robot = load_robot()
     arena = load_arena(spec.arena, robot, seed=spec.arena_seed)
     x, y, h = arena.start_pose
     start = (x, y + spec.start_offset[0] * robot.body_length_m, h + spec.start_offset[1])
-    gait = PhaseShifted(find_gait(spec.gait).evaluator(), spec.start_phase)
+    ev = find_gait(spec.gait).evaluator() if evaluator is None else evaluator
+    gait = PhaseShifted(ev, spec.start_phase)
     drive = ShapeDrive(gait, settings.period_s, 1.0, 0.5 * settings.period_s)
     world = World(robot, arena, settings.ground, start_pose=start)
     rec = simulate_gait(world, drive, settings.cycles, settings.steps_per_cycle, exact_clearance=False)
@@ -146,8 +152,16 @@ def _run_trial(spec: TrialSpec, settings: Settings) -> dict[str, Any]:
 
 
 def run_trials(specs: Sequence[TrialSpec], settings: Settings) -> list[dict[str, Any]]:
-    """Every trial, in order, across ``settings.jobs`` worker processes."""
-    return map_ordered(partial(run_trial, settings=settings), specs, workers=settings.jobs, label="study")
+    """Every trial, in order, on ``settings.jobs`` Dask workers or the cluster at ``settings.scheduler``
+    (the same results as one process: each trial depends on its spec only)."""
+    return map_ordered(
+        partial(run_trial, settings=settings),
+        specs,
+        workers=settings.jobs,
+        label="study",
+        scheduler=settings.scheduler,
+        progress=settings.progress,
+    )
 
 
 # ----------------------------------------------------------------------------- evaluation helpers

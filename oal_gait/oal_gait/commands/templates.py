@@ -6,6 +6,7 @@ import argparse
 import json
 from typing import Any
 
+from oal_description.commands.cluster_args import add_cluster_args, cluster_from_args
 from oal_gait.commands.optimize import add_model_args, settings_from_args
 
 
@@ -37,6 +38,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument(
         "--samples", type=int, default=101, help="samples per cycle of the exported tables (default 101)"
     )
+    add_cluster_args(p)  # where --export's refinements run
     p.add_argument("--plot", metavar="DIR", help="write the effective-path figures into DIR")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(func=run)
@@ -47,6 +49,7 @@ def run(args: argparse.Namespace) -> int:
     import sys
     from pathlib import Path
 
+    from oal_description.cluster import ClusterError
     from oal_gait.mechanics.balance import BalanceError
     from oal_gait.obstacles.lattice import LatticeError
     from oal_gait.obstacles.post_model import ContactError
@@ -73,8 +76,15 @@ def run(args: argparse.Namespace) -> int:
                     "center": list(fit.center),
                 },
             }
-        library = optimized_library(study, samples=args.samples) if args.export else None
-    except (ContactError, LatticeError, TemplateError, BalanceError, ValueError) as e:
+        workers, scheduler, progress = cluster_from_args(args, "oal templates")
+        library = (
+            optimized_library(
+                study, samples=args.samples, workers=workers, scheduler=scheduler, progress=progress
+            )
+            if args.export
+            else None
+        )
+    except (ContactError, LatticeError, TemplateError, BalanceError, ClusterError, ValueError) as e:
         print(f"oal templates: {e}", file=sys.stderr)
         return 2
     head = per_i0["1"]["fit"]

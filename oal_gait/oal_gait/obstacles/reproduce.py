@@ -7,11 +7,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field, replace
+from functools import partial
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from oal_description.cluster import map_ordered
 from oal_description.robot import load_robot
 from oal_gait.gaits.library import parse_gait
 from oal_gait.gaits.paths import ellipse, phases
@@ -615,7 +617,16 @@ def _spline_peak(table: np.ndarray, n_joints: int, fs: float) -> float:
     return float(np.max(parse_gait(raw, "probe").evaluator().max_abs_joint_angles()))
 
 
-def optimized_library(study: Study, i0: int = 1, samples: int = 101, refined: bool = True) -> dict[str, Any]:
+def optimized_library(
+    study: Study,
+    i0: int = 1,
+    samples: int = 101,
+    refined: bool = True,
+    *,
+    workers: int = 1,
+    scheduler: str | None = None,
+    progress: bool | None = None,
+) -> dict[str, Any]:
     """Gait-library data (the schema of oal_gait.gaits.library) of the optimizer's head-contact gaits.
 
     Tables: the optimal lattice path for a left and for a right post, closed by the straight
@@ -624,6 +635,7 @@ def optimized_library(study: Study, i0: int = 1, samples: int = 101, refined: bo
     (one fit, centred on the shape origin, so the left and right entries share it: the side
     is a matter of when the post is met in the cycle, not of the shape). Every joint angle
     is checked against the robot's limits; an entry that would exceed them is an error.
+    The refinements (``refined``) run on ``workers`` Dask workers or the cluster at ``scheduler``.
     """
 
     s = study.settings
@@ -720,7 +732,11 @@ def optimized_library(study: Study, i0: int = 1, samples: int = 101, refined: bo
                 )
             )
     if refined:
-        gaits.extend(refined_entries(study, samples, n_joints, limit, cmd))
+        gaits.extend(
+            refined_entries(
+                study, samples, n_joints, limit, cmd, workers=workers, scheduler=scheduler, progress=progress
+            )
+        )
     return {"library": "optimized", "gaits": gaits}
 
 
@@ -772,8 +788,33 @@ def table_path(samples: np.ndarray) -> GaitPath:
     )
 
 
+def refine_left(i0: int, settings: Settings) -> Refined:
+    """The refined gait for a left post on link i0 in the model of ``settings`` (a task of its own:
+    the exports run the three links on the cluster)."""
+    study = Study(settings)
+    model = study.model
+    limit = float(robot_joint_limits(model.chain.n_joints).min())
+    return refine(
+        model,
+        i0,
+        "left",
+        limit,
+        default_seeds(model, limit, study.post(i0, "left").optimum.path.shapes),
+        budget_s=math.inf,
+        offset=study.post_offset,
+    )  # stop on the evaluation count only: reproducible
+
+
 def refined_entries(
-    study: Study, samples: int, n_joints: int, limit: float, cmd: str
+    study: Study,
+    samples: int,
+    n_joints: int,
+    limit: float,
+    cmd: str,
+    *,
+    workers: int = 1,
+    scheduler: str | None = None,
+    progress: bool | None = None,
 ) -> list[dict[str, Any]]:
     """Refined gaits (``oal optimize --refine``) for posts on links 1..3, left and right.
 
@@ -785,16 +826,12 @@ def refined_entries(
     model = study.model
     settings = design_settings(study)
     out = []
-    for i0 in (1, 2, 3):
-        r = refine(
-            model,
-            i0,
-            "left",
-            limit,
-            default_seeds(model, limit, study.post(i0, "left").optimum.path.shapes),
-            budget_s=math.inf,
-            offset=study.post_offset,
-        )  # stop on the evaluation count only: reproducible
+    links = (1, 2, 3)
+    found = map_ordered(
+        partial(refine_left, settings=s), links, workers=workers, scheduler=scheduler, progress=progress,
+        label="refinements",
+    )
+    for i0, r in zip(links, found, strict=True):
         left = r.samples(samples)
         left[-1] = left[0]
         peak = _spline_peak(left, n_joints, s.fs)

@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
+
+from oal_description.commands.cluster_args import add_cluster_args, cluster_from_args
 
 # the study ids of oal_sim.study.STUDY_IDS (kept here so that --help needs no numpy import)
 IDS = (
@@ -37,12 +38,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument(
         "--steps-per-cycle", type=int, default=100, help="simulation steps per cycle (default 100)"
     )
-    p.add_argument(
-        "--jobs",
-        type=int,
-        default=os.cpu_count() or 1,
-        help="worker processes (default: the number of cores, %(default)s)",
-    )
+    add_cluster_args(p)
     p.add_argument("--resamples", type=int, default=10_000, help="bootstrap resamples (default 10000)")
     p.add_argument(
         "--out", default="out/study", help="directory for the plots and study.json (default out/study)"
@@ -55,31 +51,28 @@ def run(args: argparse.Namespace) -> int:
     import time
     from pathlib import Path
 
+    from oal_description.cluster import ClusterError
     from oal_sim.bootstrap import StatsError
     from oal_sim.study import Settings, StudyError, run_study
 
-    if (
-        args.cycles < 1
-        or args.steps_per_cycle < 8
-        or args.jobs < 1
-        or not args.period > 0
-        or args.resamples < 100
-    ):
+    if args.cycles < 1 or args.steps_per_cycle < 8 or not args.period > 0 or args.resamples < 100:
         raise SystemExit(
-            "oal study: need --cycles >= 1, --steps-per-cycle >= 8, --jobs >= 1, --period > 0, "
-            "--resamples >= 100"
+            "oal study: need --cycles >= 1, --steps-per-cycle >= 8, --period > 0, --resamples >= 100"
         )
+    workers, scheduler, progress = cluster_from_args(args, "oal study")
     settings = Settings(
         cycles=args.cycles,
         period_s=args.period,
         steps_per_cycle=args.steps_per_cycle,
-        jobs=args.jobs,
+        jobs=workers,
         resamples=args.resamples,
+        scheduler=scheduler,
+        progress=progress,
     )
     t0 = time.perf_counter()
     try:
         entries = run_study(args.seeds, args.only, settings, out=args.out)
-    except (StudyError, StatsError) as exc:
+    except (StudyError, StatsError, ClusterError) as exc:
         raise SystemExit(f"oal study: {exc}") from None
     wall = time.perf_counter() - t0
     out = Path(args.out)
@@ -89,7 +82,8 @@ def run(args: argparse.Namespace) -> int:
             {
                 "seeds": args.seeds,
                 "wall_time_s": wall,
-                "jobs": args.jobs,
+                "workers": workers,
+                "scheduler": scheduler,
                 "settings": settings.__dict__,
                 "trends": entries,
             },
@@ -106,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"    paper: {e['paper']}")
             print(f"    ours:  {e['ours']}")
         print(
-            f"{len(entries)} trends in {wall:.0f} s on {args.jobs} processes; plots and study.json in {out}/"
+            f"{len(entries)} trends in {wall:.0f} s on "
+            f"{scheduler if scheduler else f'{workers} workers'}; plots and study.json in {out}/"
         )
     return 0
