@@ -120,7 +120,7 @@ def runner(
         threads_per_worker=1,
         processes=True,
         host="127.0.0.1",
-        dashboard_address=None,
+        dashboard_address="127.0.0.1:0",  # its HTTP routes on an ephemeral port (no bokeh: no dashboard)
         silence_logs=logging.ERROR,
     )
     try:

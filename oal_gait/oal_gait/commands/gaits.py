@@ -64,6 +64,8 @@ def _gait_info(g: Gait) -> dict[str, Any]:
         info["shape"] = {"table": {"space": shape.space, "n_samples": len(shape.samples)}}
     if g.prediction is not None:
         info["prediction"] = g.prediction
+    if g.evaluation is not None:
+        info["evaluation"] = g.evaluation
     return info
 
 
@@ -126,6 +128,13 @@ def run_show(args: argparse.Namespace) -> int:
         print(
             f"predicted per cycle ({pr['method']}): forward {pr['forward_bl']:+.4f} BL, lateral "
             f"{pr['lateral_bl']:+.4f} BL, turn {pr['turn_rad']:+.3f} rad"
+        )
+    if gait.evaluation is not None:
+        ev_ = gait.evaluation
+        print(
+            f"tested ({ev_['method']}) on {len(ev_['test_seeds'])} seeds of {ev_['arena']}: "
+            f"{ev_['mean_bl']:+.4f} BL per cycle, 95 % interval "
+            f"[{ev_['ci95'][0]:+.4f}, {ev_['ci95'][1]:+.4f}]"
         )
     print("phase  " + " ".join(f"{n:>8}" for n in robot.yaw_joint_names))
     for p, row in zip(phase, angles, strict=True):

@@ -49,6 +49,10 @@ _PREDICTION_KEYS = (
     "model",
 )
 _PREDICTION_REQUIRED = ("method", "forward_bl", "lateral_bl", "turn_rad", "model")
+#: Optional test record of a gait designed in simulation (oal_sim/design.py): its displacement per
+#: cycle on test seeds of an arena type, with the bootstrap interval and how it was made.
+_EVALUATION_REQUIRED = ("method", "arena", "test_seeds", "mean_bl", "ci95")
+_EVALUATION_KEYS = (*_EVALUATION_REQUIRED, "sd_bl", "jams", "resamples", "against", "beats_all", "design")
 _SOURCE_KEYS = ("kind", "detail")
 _TABLE_KEYS = ("space", "samples")
 
@@ -113,6 +117,7 @@ class Gait:
     library: str = ""
     file: Path | None = None
     prediction: dict[str, Any] | None = None
+    evaluation: dict[str, Any] | None = None  # test-seed figures of a gait designed in simulation
 
     def where(self) -> str:
         return f"{self.file or '<memory>'}: gait {self.name!r}"
@@ -299,7 +304,7 @@ def parse_gait(raw: Any, where: str, library: str = "", file: Path | None = None
     """Validate one gait mapping (as read from YAML)."""
     if isinstance(raw, Mapping) and isinstance(raw.get("name"), str):
         where = f"{where} ({raw['name']!r})"
-    d = _keys(raw, (*_GAIT_KEYS, "prediction"), _GAIT_KEYS, where)
+    d = _keys(raw, (*_GAIT_KEYS, "prediction", "evaluation"), _GAIT_KEYS, where)
     name = _string(d["name"], f"{where}.name")
     if not NAME_RE.match(name):
         raise GaitLibraryError(f"{where}.name: {name!r} must match [a-z0-9_]+")
@@ -330,6 +335,7 @@ def parse_gait(raw: Any, where: str, library: str = "", file: Path | None = None
     else:
         shape = _parse_table(shape_raw["table"], n, f"{where}: shape.table")
     prediction = None if "prediction" not in d else _parse_prediction(d["prediction"], f"{where}: prediction")
+    evaluation = None if "evaluation" not in d else _parse_evaluation(d["evaluation"], f"{where}: evaluation")
     return Gait(
         name=name,
         description=description,
@@ -340,7 +346,27 @@ def parse_gait(raw: Any, where: str, library: str = "", file: Path | None = None
         library=library,
         file=file,
         prediction=prediction,
+        evaluation=evaluation,
     )
+
+
+def _parse_evaluation(raw: Any, where: str) -> dict[str, Any]:
+    d = _keys(raw, _EVALUATION_KEYS, _EVALUATION_REQUIRED, where)
+    _string(d["method"], f"{where}.method")
+    _string(d["arena"], f"{where}.arena")
+    seeds = d["test_seeds"]
+    if not isinstance(seeds, list) or len(seeds) < 2 or not all(
+        isinstance(k, int) and not isinstance(k, bool) for k in seeds
+    ):
+        raise GaitLibraryError(f"{where}.test_seeds: expected a list of >= 2 integer seeds, got {seeds!r}")
+    mean = _number(d["mean_bl"], f"{where}.mean_bl")
+    ci = d["ci95"]
+    if not isinstance(ci, list) or len(ci) != 2:
+        raise GaitLibraryError(f"{where}.ci95: expected [low, high], got {ci!r}")
+    lo, hi = _number(ci[0], f"{where}.ci95[0]"), _number(ci[1], f"{where}.ci95[1]")
+    if not lo <= mean <= hi:
+        raise GaitLibraryError(f"{where}: mean_bl {mean} is not within ci95 [{lo}, {hi}]")
+    return dict(d)
 
 
 def _parse_prediction(raw: Any, where: str) -> dict[str, Any]:
