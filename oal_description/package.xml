@@ -14,6 +14,9 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
 
+  <!-- pip-only (rosdep keys not looked up): distributed and tqdm (dask[distributed]), the task runner
+       of the long computations (cluster.py; imported only when a cluster is used, never by a node) -->
+
   <test_depend>python3-pytest</test_depend>
 
   <export>

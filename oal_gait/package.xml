@@ -19,6 +19,9 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
 
+  <!-- pip-only (rosdep key not looked up): numba, the compiled contact kernels of the one-post
+       cycle (obstacles/contact_kernels.py; the gait node does not import them) -->
+
   <test_depend>python3-pytest</test_depend>
 
   <export>

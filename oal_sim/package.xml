@@ -20,6 +20,7 @@
 
   <!-- pip-only (no rosdep key known; Debian and Ubuntu do not package it): clarabel, the conic
        solver of the quasi-static step. Install it with requirements-robot.txt. -->
+  <!-- pip-only (rosdep key not looked up): cma, the CMA-ES of the arena gait design (design.py) -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -54,6 +54,11 @@ PIP_ONLY = {
     "natnetsdk": "natnetsdk",
     "clarabel": "clarabel",
     "cvxpy": "cvxpy",
+    # issue 21: rosdep keys not looked up (rosdistro is not reachable here): pip, as requirements.txt
+    "distributed": "distributed",
+    "tqdm": "tqdm",
+    "numba": "numba",
+    "cma": "cma",
 }
 
 

@@ -78,9 +78,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument(
         "--budget",
         type=float,
-        default=55.0,
-        help="time cap of --refine in seconds (the seeds are always scored; default 55); the search "
-        "otherwise stops after a fixed number of evaluations, so results are reproducible",
+        default=None,
+        help="optional time cap of --refine in seconds (the seeds are always scored); by default none: "
+        "the search stops after a fixed number of evaluations, so results are reproducible and do not "
+        "depend on the machine's load",
     )
     p.add_argument("--plot", metavar="DIR", help="write the field and path figures into DIR")
     p.add_argument("--json", action="store_true", help="machine-readable output")
@@ -88,6 +89,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import math
     import sys
     from pathlib import Path
 
@@ -156,7 +158,7 @@ def run(args: argparse.Namespace) -> int:
     if args.refine:
         from oal_gait.obstacles.refine import default_seeds, refine, refined_info
 
-        if not (args.budget > 0 and args.budget == args.budget):
+        if args.budget is not None and not (args.budget > 0 and args.budget == args.budget):
             print(
                 f"oal optimize: --budget must be a number of seconds > 0, got {args.budget}", file=sys.stderr
             )
@@ -169,7 +171,7 @@ def run(args: argparse.Namespace) -> int:
                 args.side,
                 lim,
                 default_seeds(study.model, lim, path.shapes),
-                budget_s=args.budget,
+                budget_s=math.inf if args.budget is None else args.budget,
                 offset=study.post_offset,
             )
         except (CycleError, BalanceError, ValueError) as e:

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from oal_description.arena import load_arena
-from oal_description.chain import closest_on_segments, link_poses, link_segments
+from oal_description.chain import link_poses, link_segments
 from oal_description.modes import joint_angles
 from oal_description.robot import load_robot
 from oal_gait.mechanics.balance import BalanceError, GroundTerms, force_scales, solve_body_velocity
@@ -30,20 +30,17 @@ from oal_gait.mechanics.reconstruction import (
     GaitPath,
     gauss_nodes,
     magnus_steps,
-    se2_compose,
-    se2_exp,
 )
 from oal_gait.mechanics.rft import CoulombFriction
+from oal_gait.obstacles import contact_kernels as kernels
+from oal_gait.obstacles.contact_kernels import BALANCE_TOL
+from oal_gait.obstacles.contact_kernels import NEWTON_ITER as _NEWTON_ITER
 from oal_gait.obstacles.post_model import check_side, contact_frame
 
 #: The turning rule of the closed-cycle objective (rad per cycle).
 MAX_TURN_RAD = 0.1
 
-#: Normalised residual of the constrained force balance (forces / (body length x friction)).
-BALANCE_TOL = 1e-10
-_NEWTON_ITER = 40
-#: Residual accepted where the line search finds no descent left (the objective's rounding floor).
-STALL_TOL = 1e-8
+# the balance tolerances (BALANCE_TOL, STALL_TOL) and Newton iterations: one place, the kernels'
 #: Feet within this clearance (m) of the post take part in a contact step's constraint.
 NEAR_M = 0.01
 
@@ -128,6 +125,9 @@ class _Shapes:
         head, tail = link_segments(model.chain, r, "com-mean")
         return _Shapes(r, rd, head, tail, link_poses(model.chain, r, "com-mean").angle)
 
+    def take(self, idx: np.ndarray) -> _Shapes:
+        return _Shapes(self.r[idx], self.rd[idx], self.head[idx], self.tail[idx], self.angle[idx])
+
 
 @dataclass(frozen=True)
 class _Feet:
@@ -145,30 +145,11 @@ def _feet(shapes: _Shapes, i: int, g: np.ndarray, post: np.ndarray, rho: float, 
     """The post's foot on every link at shape i with the com-mean frame at world pose g.
 
     A joint is one point of two links: it is the head end of the tail-side link, and the
-    head-side link whose foot is that joint gets an infinite clearance (not a second contact)."""
-    c, s = math.cos(float(g[2])), math.sin(float(g[2]))
-    rel = post - g[:2]
-    p = np.array([c * rel[0] + s * rel[1], -s * rel[0] + c * rel[1]])  # post in the body frame
-    head, tail = shapes.head[i], shapes.tail[i]
-    t, q = closest_on_segments(p[None, :], head, tail)
-    t, q = t[:, 0], q[:, 0, :]
-    v = q - p[None, :]
-    dist = np.hypot(v[:, 0], v[:, 1])
-    ang = shapes.angle[i]
-    ca, sa = np.cos(ang), np.sin(ang)
-    # a post centre on the midline itself: the normal of the post's side (does not happen for rho > 0)
-    nb = np.where(dist[:, None] > 1e-12, v / np.maximum(dist, 1e-300)[:, None],
-                  -sign * np.stack([-sa, ca], axis=-1))
-    nl = np.stack([ca * nb[:, 0] + sa * nb[:, 1], -sa * nb[:, 0] + ca * nb[:, 1]], axis=-1)
-    owned = np.ones(t.size, dtype=bool)
-    owned[:-1] = t[:-1] < 1.0 - 1e-12
-    return _Feet(
-        gap=np.where(owned, dist - rho, np.inf),
-        d=(0.5 - t) * lengths,
-        s=starts[:-1] + t * lengths,
-        normal=nl,
-        vertex=(t <= 1e-12) | (t >= 1.0 - 1e-12),
-    )
+    head-side link whose foot is that joint gets an infinite clearance (not a second contact).
+    Compiled: :func:`oal_gait.obstacles.contact_kernels.feet`."""
+    gap, d, s, normal, vertex = kernels.feet(shapes.head[i], shapes.tail[i], shapes.angle[i],
+                                             np.asarray(g, dtype=float), post, rho, sign, starts, lengths)
+    return _Feet(gap=gap, d=d, s=s, normal=normal, vertex=vertex)
 
 
 def _rows(terms: GroundTerms, feet: _Feet, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -216,63 +197,15 @@ def _min_dissipation(terms: GroundTerms, j: np.ndarray, c: np.ndarray, xi: np.nd
                      ) -> tuple[np.ndarray, np.ndarray, bool]:
     """Isotropic ground: W = -grad R with R = sum mu l_e sqrt(|v_e|^2 + eps^2), so the balance on
     J xi + c = 0 is the minimiser of the convex R there: Newton in the constraint's null space
-    with an Armijo line search on R (always descends), then lam from J^T lam = -W."""
-    k = j.shape[0]
+    with an Armijo line search on R (always descends), then lam from J^T lam = -W.
+    Compiled: :func:`oal_gait.obstacles.contact_kernels.min_dissipation`."""
     g = terms.ground
     assert isinstance(g, CoulombFriction)
-    wl = g.mu_t * terms.length
-    eps2 = g.eps * g.eps
-
-    def dissipation(x: np.ndarray) -> float:
-        v = terms.g @ x + terms.h
-        return float(wl @ np.sqrt(np.einsum("ek,ek->e", v, v) + eps2))
-
-    if k:
-        u, sv, vt = np.linalg.svd(j)
-        if sv[-1] <= 1e-12 * max(sv[0], 1e-300):
-            return xi, np.zeros(k), False
-        null = vt[k:].T  # (3, 3 - k)
-        xi = xi - j.T @ np.linalg.solve(j @ j.T, j @ xi + c)
-    else:
-        null = np.eye(3)
-    r = dissipation(xi)
-    stalls = 0
-    lam, res = np.zeros(k), np.full(3, np.inf)
-    for _ in range(_NEWTON_ITER):
-        w, dw = terms.wrench(xi)
-        grad = -null.T @ w
-        lam = np.linalg.lstsq(j.T, -w, rcond=None)[0] if k else np.zeros(0)
-        res = w + j.T @ lam
-        if float(np.max(np.abs(res / scale))) <= BALANCE_TOL:
-            return xi, lam, True
-        if null.shape[1] == 0:
-            return xi, lam, False
-        hess = -null.T @ dw @ null
-        try:
-            dz = -np.linalg.solve(hess, grad)
-        except np.linalg.LinAlgError:
-            return xi, lam, False
-        slope = float(grad @ dz)
-        if -slope <= 1e-12 * r:  # decrement near R's rounding level: full Newton steps, R cannot judge them
-            stalls += 1
-            if stalls > 6:
-                break
-            xi = xi + null @ dz
-            r = dissipation(xi)
-            continue
-        if slope >= 0.0:  # not a descent direction (rounding): steepest descent
-            dz, slope = -grad, -float(grad @ grad)
-        a = 1.0
-        while True:
-            xn = xi + a * (null @ dz)
-            rn = dissipation(xn)
-            if rn <= r + 1e-4 * a * slope or a < 1e-10:
-                break
-            a *= 0.5
-        if a < 1e-10 and rn > r:  # no descent left at rounding level
-            break
-        xi, r = xn, rn
-    return xi, lam, float(np.max(np.abs(res / scale))) <= STALL_TOL
+    x, lam, ok = kernels.min_dissipation(terms.gt, terms.gn, terms.h, terms.length, g.mu_t, g.eps,
+                                         np.ascontiguousarray(j, dtype=float),
+                                         np.ascontiguousarray(c, dtype=float),
+                                         np.asarray(xi, dtype=float), scale)
+    return x, lam, bool(ok)
 
 
 def _kkt_newton_once(terms: GroundTerms, j: np.ndarray, c: np.ndarray, xi: np.ndarray, scale: np.ndarray
@@ -368,6 +301,69 @@ def _end_of(s: float, body: float) -> str:
     return "released"
 
 
+@dataclass(frozen=True)
+class FreeMotion:
+    """What a closed cycle needs before the post: the shapes at the step ends and midpoints and the
+    free-ground motion (direct balance at the Gauss nodes, Magnus steps) of one path from one start
+    phase. It does not depend on the post, so the robust placements share one (docs/gait_design.md)."""
+
+    phase: float
+    n_steps: int
+    t: np.ndarray  # (n + 1,) gait phases (rad) of the step ends
+    ends: _Shapes  # at the step ends (n + 1)
+    mids: _Shapes  # at the step midpoints (n)
+    r_nodes: np.ndarray  # (n, 2, J) joint angles at the Gauss nodes (the joint-limit check)
+    xi: np.ndarray  # (n, 2, 3) free body velocities (com-mean) at the Gauss nodes, per unit phase
+    steps: np.ndarray  # (n, 3) free Magnus steps (relative poses)
+
+    def shifted(self, m: int) -> FreeMotion:
+        """The same path started m steps later (a start phase on this one's step grid): its
+        arrays rolled, nothing solved again."""
+        n = self.n_steps
+        e, i = np.arange(m, m + n + 1) % n, np.arange(m, m + n) % n
+        h = TWO_PI / n
+        phase = (self.phase + m / n) % 1.0
+        return FreeMotion(phase, n, TWO_PI * phase + h * np.arange(n + 1), self.ends.take(e),
+                          self.mids.take(i), self.r_nodes[i], self.xi[i], self.steps[i])
+
+
+def free_motion(model: Model, path: GaitPath, contact_phase: float = 0.0, n_steps: int = 200) -> FreeMotion:
+    """The post-independent part of :func:`closed_cycle` for ``path`` from ``contact_phase``."""
+    phase = check_phase(contact_phase)
+    if not isinstance(n_steps, int) or isinstance(n_steps, bool) or n_steps < 8:
+        raise CycleError(f"n_steps must be an integer >= 8, got {n_steps!r}")
+    nodes, h = gauss_nodes(n_steps)
+    t0 = TWO_PI * phase
+    t_end = t0 + h * np.arange(n_steps + 1)
+    w_nodes = np.asarray(path.position(t0 + nodes))
+    wd_nodes = np.asarray(path.velocity(t0 + nodes))
+    if not (np.all(np.isfinite(w_nodes)) and np.all(np.isfinite(wd_nodes))):
+        raise CycleError("the gait path is not finite at every phase")
+    ends = _Shapes.at(model, path, t_end)
+    mids = _Shapes.at(model, path, t_end[:-1] + 0.5 * h)
+    r_nodes = joint_angles(model.basis, w_nodes)
+    try:
+        rd_nodes = wd_nodes @ model.basis.T
+        free = solve_body_velocity(model.chain, model.ground, r_nodes, rd_nodes, "com-mean").xi
+    except BalanceError as e:
+        raise CycleError(f"the force balance failed on free ground: {e}") from None
+    return FreeMotion(phase, n_steps, t_end, ends, mids, r_nodes, free, magnus_steps(free, h))
+
+
+def free_motions_on_grid(model: Model, path: GaitPath, phases: int, n_steps: int) -> list[FreeMotion]:
+    """:func:`free_motion` at the start phases k / phases, k = 0 .. phases - 1, from one free-ground
+    solve (``n_steps`` a multiple of ``phases``: every start is on the step grid)."""
+    if not isinstance(phases, int) or phases < 1 or n_steps % phases:
+        raise CycleError(f"n_steps ({n_steps}) must be a multiple of the number of phases ({phases})")
+    base = free_motion(model, path, 0.0, n_steps)
+    return [base.shifted(k * (n_steps // phases)) for k in range(phases)]
+
+
+#: Largest run of free steps whose clearances are checked in one batch (runs double from 1 after
+#: a contact step up to this).
+FREE_BATCH = 64
+
+
 def closed_cycle(
     model: Model,
     path: GaitPath,
@@ -377,6 +373,7 @@ def closed_cycle(
     n_steps: int = 200,
     joint_limit: float | np.ndarray | None = None,
     offset: float | None = None,
+    free: FreeMotion | None = None,
 ) -> ClosedCycle:
     """The closed cycle of ``path`` with a post touching link i0's midpoint at ``contact_phase``.
 
@@ -385,6 +382,9 @@ def closed_cycle(
 
     ``joint_limit`` (rad, scalar or per joint): the path must stay within it (checked at the
     integration nodes); a path that leaves it is an error.
+
+    ``free``: this path's :func:`free_motion` from ``contact_phase`` with ``n_steps``, if already
+    computed (the robust placements of one candidate share it).
 
     Steps that do not reach the post are the free motion (4th-order Magnus on the direct
     balance at the Gauss nodes); a step that would press into the post is integrated by the
@@ -398,19 +398,15 @@ def closed_cycle(
         raise CycleError(
             f"post offset (post radius + half body width) must be finite and > 0 m, got {offset!r}"
         )
-    if not isinstance(n_steps, int) or n_steps < 8:
-        raise CycleError(f"n_steps must be an integer >= 8, got {n_steps!r}")
-    nodes, h = gauss_nodes(n_steps)
-    t0 = TWO_PI * phase
-    t_end = t0 + h * np.arange(n_steps + 1)
-    w_nodes = np.asarray(path.position(t0 + nodes))
-    wd_nodes = np.asarray(path.velocity(t0 + nodes))
-    if not (np.all(np.isfinite(w_nodes)) and np.all(np.isfinite(wd_nodes))):
-        raise CycleError("the gait path is not finite at every phase")
-    ends = _Shapes.at(model, path, t_end)
-    mids = _Shapes.at(model, path, t_end[:-1] + 0.5 * h)
+    if free is None:
+        free = free_motion(model, path, phase, n_steps)
+    elif free.n_steps != n_steps or abs(free.phase - phase) > 1e-12:
+        raise CycleError(f"the free motion given is for phase {free.phase:g} with {free.n_steps} steps, "
+                         f"not phase {phase:g} with {n_steps}")
+    h = TWO_PI / n_steps
+    ends, mids, t_end = free.ends, free.mids, free.t
     if joint_limit is not None:
-        r_all = np.concatenate([joint_angles(model.basis, w_nodes.reshape(-1, 2)), ends.r])
+        r_all = np.concatenate([free.r_nodes.reshape(-1, free.r_nodes.shape[-1]), ends.r])
         peak = np.abs(r_all).max(axis=0)
         lim = np.broadcast_to(np.asarray(joint_limit, dtype=float), peak.shape)
         bad = np.nonzero(peak > lim + 1e-9)[0]
@@ -420,17 +416,12 @@ def closed_cycle(
                 f"the gait path leaves the joint limits: joint {jj + 1} reaches {peak[jj]:.4f} rad, "
                 f"limit {lim[jj]:.4f} rad"
             )
-    chain, ground = model.chain, model.ground
+    chain = model.chain
     terms_mid: dict[int, GroundTerms] = {}
-    try:
-        r_nodes = joint_angles(model.basis, w_nodes)
-        free = solve_body_velocity(chain, ground, r_nodes, wd_nodes @ model.basis.T, "com-mean").xi
-    except BalanceError as e:
-        raise CycleError(f"the force balance failed on free ground: {e}") from None
-    free_steps = magnus_steps(free, h)
+    free_xi, free_steps = free.xi, free.steps
     body = float(chain.body_length)
     starts, lengths = link_starts(model), chain.link_lengths
-    scale = force_scales(chain, ground)
+    scale = force_scales(chain, model.ground)
 
     # the post touches link i0's midpoint on its side in the starting shape, frame at the origin
     k0 = i0 - 1
@@ -450,38 +441,51 @@ def closed_cycle(
     react: list[float] = []
     first_open, end, joint_steps = True, "cycle end", 0
     prev: tuple[int, ...] = ()
-    last_xi = free[0, 0]
-    for k in range(n_steps):
+    last_xi = free_xi[0, 0]
+    k, run = 0, 1
+    while k < n_steps:
+        # the free motion where it does not reach the post is the motion: a run of steps checked at once
+        b = min(run, n_steps - k)
+        poses = kernels.compose_steps(cen[k], free_steps[k : k + b])
+        gaps = kernels.free_gaps(ends.head, ends.tail, k + 1, poses, post, rho)
+        hit = np.nonzero(gaps < 0.0)[0]
+        ok = b if hit.size == 0 else int(hit[0])
+        if ok:
+            cen[k + 1 : k + 1 + ok], gap[k + 1 : k + 1 + ok] = poses[:ok], gaps[:ok]
+            prev, last_xi = (), free_xi[k + ok - 1, 1]
+            if first_open:
+                first_open = False
+                end = _end_of(s_first[-1], body) if react else "released"
+            k += ok
+            run = min(2 * run, FREE_BATCH) if ok == b else 1
+            if ok == b:
+                continue
+        # step k would press into the post: the midpoint rule on the balance with its unilateral constraint
         g = cen[k]
-        g_free = se2_compose(g, free_steps[k])
-        feet_end = _feet(ends, k + 1, g_free, post, rho, sign, starts, lengths)
-        pressed = False
-        if feet_end.gap.min() >= 0.0:  # the free motion does not reach the post: it is the motion
-            cen[k + 1], gap[k + 1], prev, last_xi = g_free, float(feet_end.gap.min()), (), free[k, 1]
-        else:  # the midpoint rule on the balance with the post's unilateral constraint
-            feet1 = _feet(ends, k, g, post, rho, sign, starts, lengths)
-            if k not in terms_mid:  # the contact steps' terms, built for the next block of steps at once
-                _build_terms(model, mids, k, terms_mid)
-            # the midpoint state predicted with the last velocity (O(h^2), as the midpoint rule needs);
-            # the step's end clearance is the start's plus h times the normal velocity at the midpoint
-            g_mid = se2_compose(g, se2_exp(0.5 * h * last_xi))
-            feet2 = _feet(mids, k, g_mid, post, rho, sign, starts, lengths)
-            xi2, f2 = _contact_velocity(terms_mid[k], feet2, _gap_rate(feet1.gap, h), last_xi, prev, scale)
-            cen[k + 1] = se2_compose(g, se2_exp(h * xi2))
-            gap[k + 1] = float(_feet(ends, k + 1, cen[k + 1], post, rho, sign, starts, lengths).gap.min())
-            prev, last_xi = tuple(int(i) for i in np.nonzero(f2 > 0)[0]), xi2
-            pressed = bool(f2.max(initial=0.0) > 0.0)
-            if pressed:
-                main = int(np.argmax(f2))
-                if np.count_nonzero(f2 > 0) > 1 or (feet2.vertex[main] and 0.0 < feet2.s[main] < body):
-                    joint_steps += 1
-                if first_open:
-                    s_first.append(float(feet2.s[main]))
-                    react.append(float(f2.sum()))
+        feet1 = _feet(ends, k, g, post, rho, sign, starts, lengths)
+        if k not in terms_mid:  # the contact steps' terms, built for the next block of steps at once
+            _build_terms(model, mids, k, terms_mid)
+        # the midpoint state predicted with the last velocity (O(h^2), as the midpoint rule needs);
+        # the step's end clearance is the start's plus h times the normal velocity at the midpoint
+        g_mid = kernels.exp_step(g, 0.5 * h * last_xi)
+        feet2 = _feet(mids, k, g_mid, post, rho, sign, starts, lengths)
+        xi2, f2 = _contact_velocity(terms_mid[k], feet2, _gap_rate(feet1.gap, h), last_xi, prev, scale)
+        cen[k + 1] = kernels.exp_step(g, h * xi2)
+        gap[k + 1] = float(_feet(ends, k + 1, cen[k + 1], post, rho, sign, starts, lengths).gap.min())
+        prev, last_xi = tuple(int(i) for i in np.nonzero(f2 > 0)[0]), xi2
+        pressed = bool(f2.max(initial=0.0) > 0.0)
+        if pressed:
+            main = int(np.argmax(f2))
+            if np.count_nonzero(f2 > 0) > 1 or (feet2.vertex[main] and 0.0 < feet2.s[main] < body):
+                joint_steps += 1
+            if first_open:
+                s_first.append(float(feet2.s[main]))
+                react.append(float(f2.sum()))
         in_contact[k] = pressed
         if first_open and not pressed:
             first_open = False
             end = _end_of(s_first[-1], body) if react else "released"
+        k, run = k + 1, 1
     g_last = cen[-1]
     return ClosedCycle(
         forward_bl=float(g_last[0] / body),

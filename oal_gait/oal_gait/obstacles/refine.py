@@ -17,7 +17,16 @@ from oal_gait.gaits import paths as gaitpaths
 from oal_gait.gaits.library import TemplateShape, load_gaits
 from oal_gait.mechanics.connection import Model
 from oal_gait.mechanics.reconstruction import TWO_PI, GaitPath
-from oal_gait.obstacles.one_post import MAX_TURN_RAD, ClosedCycle, CycleError, closed_cycle, robot_post_offset
+from oal_gait.obstacles.one_post import (
+    MAX_TURN_RAD,
+    ClosedCycle,
+    CycleError,
+    FreeMotion,
+    closed_cycle,
+    free_motion,
+    free_motions_on_grid,
+    robot_post_offset,
+)
 
 HARMONICS = 3
 PHASES = 8
@@ -129,16 +138,28 @@ def score(cycle: ClosedCycle) -> float:
 
 
 def robust_score(
-    model: Model, path: GaitPath, i0: int, side: str, phase: float, n_steps: int, rho: float
+    model: Model,
+    path: GaitPath,
+    i0: int,
+    side: str,
+    phase: float,
+    n_steps: int,
+    rho: float,
+    free: FreeMotion | None = None,
 ) -> tuple[float, ClosedCycle | None]:
     """The design objective: the worst :func:`score` of the nominal post and of posts whose
     centre is :data:`ROBUST_M` nearer to or farther from the midline (docs/gait_design.md), with
-    the nominal cycle; a gait that jams in any of them scores -inf."""
+    the nominal cycle; a gait that jams in any of them scores -inf. The three placements share
+    one free-ground solve (``free``, or made here)."""
     nominal: ClosedCycle | None = None
     worst = math.inf
+    try:
+        free = free_motion(model, path, phase, n_steps) if free is None else free
+    except CycleError:
+        return -math.inf, None
     for d in (0.0, -ROBUST_M, ROBUST_M):
         try:
-            cyc = closed_cycle(model, path, i0, side, phase, n_steps=n_steps, offset=rho + d)
+            cyc = closed_cycle(model, path, i0, side, phase, n_steps=n_steps, offset=rho + d, free=free)
         except CycleError:
             return -math.inf, None  # a candidate the model cannot evaluate (e.g. jammed) is never chosen
         nominal = cyc if nominal is None else nominal
@@ -190,16 +211,17 @@ def refine(
     limit: float,
     seeds: list[Seed],
     *,
-    budget_s: float = 55.0,
+    budget_s: float = math.inf,
     max_evals: int = MAX_EVALS,
     n_steps: int = FINAL_STEPS,
     offset: float | None = None,
 ) -> Refined:
     """Best Fourier gait and contact phase for a post on link i0 (see module doc).
 
-    Every seed is scored at :data:`PHASES` contact phases; then Nelder-Mead from the best
-    seed for ``max_evals`` evaluations (deterministic) unless the time budget ends it first
-    (then ``budget_hit``; the seeds are always scored in full). All at one
+    Every seed is scored at :data:`PHASES` contact phases (one free-ground solve per seed for all
+    of them); then Nelder-Mead from the best seed for ``max_evals`` evaluations (deterministic).
+    A finite ``budget_s`` (seconds; default none) may end it first (then ``budget_hit``; the seeds
+    are always scored in full). All at one
     resolution (``n_steps`` per cycle), so the result is at least as good as every seed at its
     best phase of the grid.
     """
@@ -212,18 +234,24 @@ def refine(
     rho = robot_post_offset() if offset is None else float(offset)
     evals = 0
 
-    def evaluate(g: FourierGait, phase: float) -> tuple[float, ClosedCycle | None]:
+    def evaluate(
+        g: FourierGait, phase: float, free: FreeMotion | None = None
+    ) -> tuple[float, ClosedCycle | None]:
         nonlocal evals
         evals += 1
-        return robust_score(model, g.path(), i0, side, phase % 1.0, n_steps, rho)
+        return robust_score(model, g.path(), i0, side, phase % 1.0, n_steps, rho, free)
 
-    grid = np.arange(PHASES) / PHASES
     seed_scores: dict[str, tuple[float, float]] = {}
     best: tuple[float, str, FourierGait, float, ClosedCycle] | None = None
     for sd in unique_seeds(seeds):
         g = sd.gait.within(basis, limit)
-        for ph in grid:
-            val, cyc = evaluate(g, float(ph))
+        frees = _grid_motions(model, g, n_steps)  # one free-ground solve for every phase of the grid
+        for kph, f in enumerate(frees):
+            ph = kph / PHASES
+            if f is None:
+                evals += 1
+                continue
+            val, cyc = evaluate(g, ph, f)
             if val > seed_scores.get(sd.name, (-math.inf, 0.0))[0]:
                 seed_scores[sd.name] = (val, float(ph))
             if cyc is not None and (best is None or val > best[0]):
@@ -262,6 +290,22 @@ def refine(
         seed_scores=seed_scores,
         budget_hit=hit,
     )
+
+
+def _grid_motions(model: Model, g: FourierGait, n_steps: int) -> list[FreeMotion | None]:
+    """The free motions of gait g from the :data:`PHASES` grid phases (None: cannot be evaluated)."""
+    if n_steps % PHASES:
+        out: list[FreeMotion | None] = []
+        for k in range(PHASES):
+            try:
+                out.append(free_motion(model, g.path(), k / PHASES, n_steps))
+            except CycleError:
+                out.append(None)
+        return out
+    try:
+        return list(free_motions_on_grid(model, g.path(), PHASES, n_steps))
+    except CycleError:
+        return [None] * PHASES
 
 
 class _Budget(Exception):
