@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
@@ -96,12 +96,23 @@ class Chain:
 FRAME_HELP = "head | tail | centre | com-mean | link:K (K = 1..L, head = 1)"
 
 
+class FrameOffset(Protocol):
+    """A shape-dependent offset h(r) of a body frame from its base frame (e.g. minimum perturbation
+    coordinates): origin moved by (x, y) in the base frame's axes, then turned by angle."""
+
+    def __call__(self, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(h (..., 3) = (x, y, angle), dh/dr (..., 3, J)) at joint angles r (..., J)."""
+        ...
+
+
 @dataclass(frozen=True)
 class FrameSpec:
-    """A parsed body frame: ``link`` (1-based) or None for the com-mean frame."""
+    """A parsed body frame: ``link`` (1-based) or None for the com-mean frame, optionally moved
+    by a shape-dependent ``offset`` from that base frame."""
 
     name: str
     link: int | None
+    offset: FrameOffset | None = None
 
 
 def parse_frame(frame: str | FrameSpec, n_links: int) -> FrameSpec:
@@ -203,8 +214,8 @@ def _link_rates(chain: Chain, kin: _HeadKinematics, rdot: np.ndarray) -> tuple[n
     return theta_dot, s
 
 
-def _frame_in_head(chain: Chain, kin: _HeadKinematics, spec: FrameSpec) -> tuple[np.ndarray, np.ndarray]:
-    """Pose (origin (..., 2), angle (...)) of a body frame in head-frame coordinates."""
+def _base_in_head(chain: Chain, kin: _HeadKinematics, spec: FrameSpec) -> tuple[np.ndarray, np.ndarray]:
+    """Pose (origin (..., 2), angle (...)) of a frame's base (link or com-mean) in head-frame coordinates."""
     if spec.link is not None:
         k = spec.link - 1
         return kin.mid[..., k, :], kin.theta[..., k]
@@ -212,15 +223,45 @@ def _frame_in_head(chain: Chain, kin: _HeadKinematics, spec: FrameSpec) -> tuple
     return np.einsum("...ki,k->...i", kin.mid, w), kin.theta @ w
 
 
+def _offset_of(spec: FrameSpec, kin: _HeadKinematics) -> tuple[np.ndarray, np.ndarray] | None:
+    """The frame's offset h and dh/dr at the joint angles of ``kin`` (None without an offset)."""
+    if spec.offset is None:
+        return None
+    h, dh = spec.offset(np.diff(kin.theta, axis=-1))  # r_j = theta_{j+1} - theta_j
+    return np.asarray(h, dtype=float), np.asarray(dh, dtype=float)
+
+
+def _frame_in_head(
+    chain: Chain, kin: _HeadKinematics, spec: FrameSpec, off: tuple[np.ndarray, np.ndarray] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Pose (origin (..., 2), angle (...)) of a body frame in head-frame coordinates."""
+    origin, angle = _base_in_head(chain, kin, spec)
+    off = _offset_of(spec, kin) if off is None else off
+    if off is None:
+        return origin, angle
+    h = off[0]
+    return origin + _rotate(h[..., None, :2], angle)[..., 0, :], angle + h[..., 2]
+
+
 def _frame_rates_in_head(
-    chain: Chain, kin: _HeadKinematics, spec: FrameSpec, theta_dot: np.ndarray, s: np.ndarray
+    chain: Chain, kin: _HeadKinematics, spec: FrameSpec, theta_dot: np.ndarray, s: np.ndarray,
+    off: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     mid_dot = _perp(theta_dot[..., None] * kin.mid - s)  # (..., L, 2)
     if spec.link is not None:
         k = spec.link - 1
-        return mid_dot[..., k, :], theta_dot[..., k]
-    w = chain.link_lengths / chain.body_length
-    return np.einsum("...ki,k->...i", mid_dot, w), theta_dot @ w
+        o_dot, a_dot = mid_dot[..., k, :], theta_dot[..., k]
+    else:
+        w = chain.link_lengths / chain.body_length
+        o_dot, a_dot = np.einsum("...ki,k->...i", mid_dot, w), theta_dot @ w
+    if off is None:
+        return o_dot, a_dot
+    # origin = base origin + R(base angle) p: its rate adds R(base angle) (p_dot + base rate J p)
+    h, dh = off
+    _, angle = _base_in_head(chain, kin, spec)
+    h_dot = np.einsum("...ij,...j->...i", dh, np.diff(theta_dot, axis=-1))  # rdot_j = theta_dot_{j+1} - ..._j
+    rel = h_dot[..., :2] + a_dot[..., None] * _perp(np.broadcast_to(h[..., :2], h_dot[..., :2].shape))
+    return o_dot + _rotate(rel[..., None, :], angle)[..., 0, :], a_dot + h_dot[..., 2]
 
 
 @dataclass(frozen=True)
@@ -315,8 +356,9 @@ def _shape_velocity(
 ) -> tuple[LinkPoses, np.ndarray, np.ndarray]:
     """link_shape_velocity from the head-frame geometry ``kin`` (broadcast against rdot)."""
     theta_dot, s = _link_rates(chain, kin, rdot)
-    origin, angle = _frame_in_head(chain, kin, spec)
-    origin_dot, angle_dot = _frame_rates_in_head(chain, kin, spec, theta_dot, s)
+    off = _offset_of(spec, kin)
+    origin, angle = _frame_in_head(chain, kin, spec, off)
+    origin_dot, angle_dot = _frame_rates_in_head(chain, kin, spec, theta_dot, s, off)
     mid_dot = _perp(theta_dot[..., None] * kin.mid - s)
     p = _to_frame(kin, origin, angle, kin.mid)
     v = _rotate(mid_dot - origin_dot[..., None, :], -angle) - angle_dot[..., None, None] * _perp(p)

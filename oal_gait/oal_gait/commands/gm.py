@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from oal_gait.mechanics.connection import Model
 
-FRAMES_HELP = "head | tail | centre | com-mean | link:K (K = 1..L, head = 1)"
+FRAMES_HELP = "head | tail | centre | com-mean | link:K | min-perturbation (K = 1..L, head = 1)"
 
 
 def _floats(text: str, n: int, what: str) -> list[float]:
@@ -65,7 +65,21 @@ def add_model_options(p: argparse.ArgumentParser, with_frame: bool = True) -> No
         "--drag-ratio", type=float, default=1.0, help="anisotropy K = c_n/c_t or mu_n/mu_t (default 1)"
     )
     if with_frame:
-        g.add_argument("--frame", default="com-mean", help=f"body frame: {FRAMES_HELP} (default com-mean)")
+        g.add_argument(
+            "--frame",
+            default="com-mean",
+            help=f"body frame: {FRAMES_HELP} (default com-mean); min-perturbation: Hatton & Choset's "
+            "minimum perturbation coordinates (docs/min-perturbation.md)",
+        )
+        g.add_argument(
+            "--mp-grid", type=int, default=21,
+            help="min-perturbation frame: grid points per axis of its construction (default 21)",
+        )
+        g.add_argument(
+            "--mp-range", type=float,
+            help="min-perturbation frame: half range of its square grid (rad; default the robot's smallest "
+            "yaw joint limit, pi/2 for --links)",
+        )
     g.add_argument("--elements", type=int, default=10, help="RFT elements per link (default 10)")
 
 
@@ -165,6 +179,8 @@ def _build_model(args: argparse.Namespace) -> Model:
         drag_ratio=args.drag_ratio,
         frame=args.frame,
         elements_per_link=args.elements,
+        mp_grid=args.mp_grid,
+        mp_range=args.mp_range,
     )
 
 
@@ -177,6 +193,11 @@ def _model_info(args: argparse.Namespace, model: Model) -> dict[str, Any]:
         "drag_ratio": args.drag_ratio,
         "frame": model.frame,
         "elements_per_link": model.chain.elements_per_link,
+        **(
+            {"mp_grid": model.mp_grid, "mp_range": model.mp_range}
+            if model.frame == "min-perturbation"
+            else {}
+        ),
     }
 
 
@@ -343,6 +364,8 @@ def run_sweep(args: argparse.Namespace) -> int:
             n_grid=args.n,
             w_max=args.w_range,
             amplitude=args.amplitude,
+            mp_grid=args.mp_grid,
+            mp_range=args.mp_range,
         )
     except _errors() as exc:
         return _fail("sweep-fs", exc)

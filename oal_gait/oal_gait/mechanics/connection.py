@@ -7,13 +7,22 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from oal_description.chain import Chain, FrameSpec, parse_frame
+from oal_description.chain import FRAME_HELP, Chain, ChainError, FrameSpec, parse_frame
 from oal_description.modes import ShapeModeError, identity_basis, joint_angles, serpenoid_basis
 from oal_gait.mechanics.balance import BalanceSolution, check_fixed, solve_body_velocity
+from oal_gait.mechanics.min_perturbation import (
+    BASE_FRAME,
+    DEFAULT_GRID,
+    MIN_PERTURBATION,
+    FrameError,
+    OffsetField,
+    default_range,
+    min_perturbation_offset,
+)
 from oal_gait.mechanics.rft import GroundModel, ground_from_name
 
 
@@ -21,14 +30,26 @@ class ConnectionInputError(ValueError):
     """Bad model or shape input for the connection (message says what is allowed)."""
 
 
+#: Every body frame a model accepts (the chain's frames and minimum perturbation coordinates).
+MODEL_FRAMES_HELP = FRAME_HELP.replace(" (K", f" | {MIN_PERTURBATION} (K")
+
+
 @dataclass(frozen=True, eq=False)
 class Model:
-    """Everything the connection depends on: chain, shape basis, ground and body frame."""
+    """Everything the connection depends on: chain, shape basis, ground and body frame.
+
+    ``frame`` "min-perturbation": Hatton & Choset's minimum perturbation coordinates, built on
+    first use from this model's com-mean connection on an ``mp_grid`` x ``mp_grid`` grid over
+    [-mp_range, mp_range]^2 (default range: the smallest yaw joint limit, pi/2 for equal links).
+    """
 
     chain: Chain
     basis: np.ndarray  # (n_joints, 2)
     ground: GroundModel
     frame: str = "com-mean"
+    mp_grid: int = DEFAULT_GRID
+    mp_range: float | None = None
+    _spec: list[FrameSpec] = field(default_factory=list, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         basis = np.array(self.basis, dtype=float)
@@ -41,7 +62,27 @@ class Model:
             raise ConnectionInputError("shape basis contains NaN or infinite values")
         basis.setflags(write=False)
         object.__setattr__(self, "basis", basis)
-        parse_frame(self.frame, self.chain.n_links)  # validate now, with a clear message
+        if not isinstance(self.frame, str):
+            raise ConnectionInputError(f"frame must be a string ({MODEL_FRAMES_HELP}), got {self.frame!r}")
+        if self.frame.strip().lower() == MIN_PERTURBATION:
+            object.__setattr__(self, "frame", MIN_PERTURBATION)
+            g = self.mp_grid
+            if not isinstance(g, int | np.integer) or isinstance(g, bool) or g < 4:
+                raise ConnectionInputError(
+                    f"min-perturbation grid: need an integer >= 4 points per axis, got {g!r}"
+                )
+            r = self.mp_range
+            if r is not None and not (isinstance(r, int | float) and math.isfinite(r) and r > 0):
+                raise ConnectionInputError(
+                    f"min-perturbation range must be a finite number > 0 (rad), got {r!r}"
+                )
+        else:
+            try:  # validate now, with a clear message
+                parse_frame(self.frame, self.chain.n_links)
+            except ChainError as exc:
+                raise ChainError(
+                    str(exc).replace(f"allowed: {FRAME_HELP}", f"allowed: {MODEL_FRAMES_HELP}")
+                ) from None
 
     @classmethod
     def default(
@@ -51,11 +92,13 @@ class Model:
         frame: str = "com-mean",
         drag_ratio: float = 1.0,
         elements_per_link: int = 10,
+        mp_grid: int = DEFAULT_GRID,
+        mp_range: float | None = None,
     ) -> Model:
         """The robot of config/robot.yaml with the serpenoid basis over its yaw joints."""
         chain = Chain.from_robot(None, elements_per_link)
         gm = ground_from_name(ground, drag_ratio) if isinstance(ground, str) else ground
-        return cls(chain, serpenoid_basis(chain.n_joints, fs), gm, frame)
+        return cls(chain, serpenoid_basis(chain.n_joints, fs), gm, frame, mp_grid, mp_range)
 
     @classmethod
     def build(
@@ -67,6 +110,8 @@ class Model:
         drag_ratio: float = 1.0,
         frame: str = "com-mean",
         elements_per_link: int = 10,
+        mp_grid: int = DEFAULT_GRID,
+        mp_range: float | None = None,
     ) -> Model:
         """A model from CLI-style options: equal links of total length 1 or the default robot."""
         chain = (
@@ -85,14 +130,19 @@ class Model:
             basis = identity_basis()
         else:
             raise ShapeModeError(f"unknown modes {modes!r}; allowed: identity, serpenoid")
-        return cls(chain, basis, ground_from_name(ground, drag_ratio), frame)
+        return cls(chain, basis, ground_from_name(ground, drag_ratio), frame, mp_grid, mp_range)
 
     def with_frame(self, frame: str) -> Model:
         return replace(self, frame=frame)
 
     @property
     def frame_spec(self) -> FrameSpec:
-        return parse_frame(self.frame, self.chain.n_links)
+        """The parsed frame; for min-perturbation the offset field, built once per model."""
+        if self.frame != MIN_PERTURBATION:
+            return parse_frame(self.frame, self.chain.n_links)
+        if not self._spec:
+            self._spec.append(FrameSpec(MIN_PERTURBATION, None, min_perturbation_field(self)))
+        return self._spec[0]
 
 
 @dataclass(frozen=True)
@@ -126,7 +176,7 @@ def connection(
     r = joint_angles(model.basis, w)[..., None, :]  # (..., 1, N)
     rdot = model.basis.T  # (2, N): the two unit shape velocities
     xi0 = None if initial is None else np.swapaxes(np.asarray(initial, dtype=float), -1, -2)
-    sol = solve_body_velocity(model.chain, model.ground, r, rdot, model.frame, fixed_t, xi0=xi0)
+    sol = solve_body_velocity(model.chain, model.ground, r, rdot, model.frame_spec, fixed_t, xi0=xi0)
     return ConnectionResult(np.swapaxes(sol.xi, -1, -2), np.swapaxes(sol.reaction, -1, -2), fixed_t)
 
 
@@ -156,7 +206,7 @@ def body_velocity(
         model.ground,
         joint_angles(model.basis, w),
         w_dot @ model.basis.T,
-        model.frame,
+        model.frame_spec,
         check_fixed(fixed),
         xi0=xi0,
         offset=offset,
@@ -228,3 +278,21 @@ def connection_grid(
     pts = np.stack(np.meshgrid(w1, w2, indexing="ij"), axis=-1)
     res = connection(model, pts, fixed)
     return ConnectionGrid(w1, w2, res.A, res.reaction, res.fixed)
+
+
+def min_perturbation_field(model: Model) -> OffsetField:
+    """The minimum-perturbation offset of a model from its com-mean frame: the com-mean connection
+    on the model's mp grid, then :func:`min_perturbation.min_perturbation_offset`
+    (docs/min-perturbation.md). A min-perturbation model builds it once (``frame_spec``)."""
+    half = default_range(model.chain) if model.mp_range is None else float(model.mp_range)
+    axis = symmetric_axis(half, int(model.mp_grid), "min-perturbation grid")
+    grid = connection_grid(replace(model, frame=BASE_FRAME), axis, axis)
+    return OffsetField(axis, axis, min_perturbation_offset(axis, axis, grid.A), model.basis)
+
+
+def offset_field(model: Model) -> OffsetField:
+    """The offset field of a min-perturbation model (built once per model)."""
+    off = model.frame_spec.offset
+    if not isinstance(off, OffsetField):
+        raise FrameError(f"model frame {model.frame!r} is not {MIN_PERTURBATION!r}")
+    return off

@@ -55,9 +55,11 @@ def default_w_max(links: int | None) -> float:
 
 def sweep_fs(fs_values: Iterable[float], *, links: int | None = None, ground: str = "coulomb",
              drag_ratio: float = 1.0, frame: str = "com-mean", n_grid: int = 31, w_max: float | None = None,
-             amplitude: float | None = None, n_steps: int = 128) -> FsSweep:
+             amplitude: float | None = None, n_steps: int = 128, mp_grid: int = 21,
+             mp_range: float | None = None) -> FsSweep:
     """Curl Frobenius norm and parallel-walls forward integral for every f_s (see
-    docs/geometric-mechanics.md)."""
+    docs/geometric-mechanics.md). frame "min-perturbation" is built per f_s on an mp_grid grid over
+    [-mp_range, mp_range]^2 (default: the study's own shape space)."""
     values = [float(f) for f in fs_values]
     if not values:
         raise ShapeModeError("need at least one f_s value")
@@ -71,7 +73,8 @@ def sweep_fs(fs_values: Iterable[float], *, links: int | None = None, ground: st
     points = []
     for fs in values:
         model = Model.build(
-            links=links, modes="serpenoid", fs=fs, ground=ground, drag_ratio=drag_ratio, frame=frame
+            links=links, modes="serpenoid", fs=fs, ground=ground, drag_ratio=drag_ratio, frame=frame,
+            mp_grid=mp_grid, mp_range=w_max if mp_range is None else mp_range,
         )
         hg = height_grid(model, axis, axis)
         bl = model.chain.body_length
@@ -86,6 +89,8 @@ def sweep_fs(fs_values: Iterable[float], *, links: int | None = None, ground: st
         "ground": ground,
         "drag_ratio": drag_ratio,
         "frame": frame,
+        **({"mp_grid": mp_grid, "mp_range": w_max if mp_range is None else mp_range}
+           if frame == "min-perturbation" else {}),
         "n_grid": n_grid,
         "w_max": w_max,
         "amplitude": amplitude,
