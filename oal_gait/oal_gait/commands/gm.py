@@ -96,7 +96,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "local connection A(w), height functions (curl, Lie bracket, DA), gait "
         "displacement and the paper's f_s study.",
     )
-    gsub = p.add_subparsers(dest="gm_command", metavar="{point,gait,fields,sweep-fs}")
+    gsub = p.add_subparsers(dest="gm_command", metavar="{point,gait,fields,sweep-fs,frame-compare}")
 
     pp = gsub.add_parser(
         "point",
@@ -166,6 +166,30 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     sp.add_argument("--plot", help="also write the f_s curves to this PNG")
     sp.set_defaults(func=run_sweep)
+
+    cp = gsub.add_parser(
+        "frame-compare",
+        help="the gait library in two body frames: exact motion vs the corrected body-velocity integral",
+        description="For every shape-space gait of config/gaits/*.yaml (the robot of config/robot.yaml, "
+        "each gait's own f_s), in each frame: the exact net motion per cycle, the linearised one "
+        "(A(w) w_dot) and the area integral of DA = curl + [A1, A2] (the Lie-bracket corrected "
+        "body-velocity integral), with the estimate's errors; and a summary per frame.",
+    )
+    cp.add_argument("--ground", choices=("viscous", "coulomb"), default="coulomb",
+                    help="resistive force model (default coulomb)")
+    cp.add_argument("--drag-ratio", type=float, default=1.0, help="anisotropy K (default 1)")
+    cp.add_argument("--frames", default="com-mean,min-perturbation",
+                    help=f"comma-separated frames to compare ({FRAMES_HELP}; default "
+                    "com-mean,min-perturbation)")
+    cp.add_argument("--gaits", help="comma-separated gait names (default: every gait of the library)")
+    cp.add_argument("--steps", type=int, default=256, help="integration steps per cycle (default 256)")
+    cp.add_argument("--n-t", type=int, default=96, help="area-integral phase samples (default 96)")
+    cp.add_argument("--n-s", type=int, default=6, help="area-integral radial Gauss points (default 6)")
+    cp.add_argument("--mp-grid", type=int, default=21,
+                    help="min-perturbation grid points per axis (default 21)")
+    cp.add_argument("--mp-range", type=float, help="min-perturbation grid half range (rad)")
+    cp.add_argument("--json", action="store_true", help="machine-readable output")
+    cp.set_defaults(func=run_frame_compare)
 
 
 def _build_model(args: argparse.Namespace) -> Model:
@@ -387,4 +411,56 @@ def run_sweep(args: argparse.Namespace) -> int:
             f"peak curl norm at f_s = {sweep.peak_curl_fs:g}; largest |walls forward integral| at "
             f"f_s = {sweep.peak_walls_fs:g} ({sweep.peak_walls_value:+.4f} BL/cycle)"
         )
+    return 0
+
+
+def run_frame_compare(args: argparse.Namespace) -> int:
+    from oal_gait.mechanics.frame_compare import compare_frames, library_gaits, summary
+
+    frames = [f.strip() for f in args.frames.split(",") if f.strip()]
+    names = [g.strip() for g in args.gaits.split(",") if g.strip()] if args.gaits else None
+    try:
+        rows = compare_frames(
+            library_gaits(names),
+            ground=args.ground,
+            drag_ratio=args.drag_ratio,
+            frames=frames,
+            n_steps=args.steps,
+            n_t=args.n_t,
+            n_s=args.n_s,
+            mp_grid=args.mp_grid,
+            mp_range=args.mp_range,
+        )
+    except _errors() as exc:  # GaitLibraryError is a ValueError
+        return _fail("frame-compare", exc)
+    sm = summary(rows)
+    out: dict[str, Any] = {
+        "rows": [r.as_dict() for r in rows],
+        "summary": sm,
+        "settings": {"ground": args.ground, "drag_ratio": args.drag_ratio, "frames": frames,
+                     "steps": args.steps, "n_t": args.n_t, "n_s": args.n_s, "mp_grid": args.mp_grid,
+                     "mp_range": args.mp_range,
+                     "units": "x, y in body lengths per cycle, theta in rad per cycle"},
+    }
+    if args.json:
+        print(json.dumps(out, indent=2))
+        return 0
+    print(f"{args.ground} ground; per cycle: x, y in BL, theta in rad; "
+          "error = |DA estimate - motion| (xy, BL)")
+    print(f"{'gait':<28} {'frame':<17} {'exact x,y,th':>26} {'linearised x,y,th':>26} "
+          f"{'DA estimate x,y,th':>26} {'err/exact':>9} {'err/lin':>8}")
+    for r in rows:
+        d = r.as_dict()
+
+        def trio(v: list[float]) -> str:
+            return f"{v[0]:+.4f},{v[1]:+.4f},{v[2]:+.3f}"
+
+        print(f"{r.gait:<28} {r.frame:<17} {trio(d['exact']):>26} {trio(d['linearised']):>26} "
+              f"{trio(d['DA_estimate']):>26} {d['DA_error_vs_exact']['xy_bl']:9.4f} "
+              f"{d['DA_error_vs_linearised']['xy_bl']:8.4f}")
+    for ref in ("exact", "linearised"):
+        errs = sm[f"DA_error_vs_{ref}"]
+        print(f"mean DA error vs {ref}: " + "; ".join(
+            f"{f} {e['mean_xy_bl']:.4f} BL, {e['mean_theta_rad']:.4f} rad" for f, e in errs.items())
+            + f"; closest in xy: {sm[f'closest_xy_vs_{ref}']}")
     return 0
