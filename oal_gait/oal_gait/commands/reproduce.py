@@ -19,6 +19,17 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--refine-evals", type=int, default=150,
                    help="Nelder-Mead evaluations of the exact-template refinement (default 150)")
     p.add_argument(
+        "--frames",
+        default="com-mean,min-perturbation",
+        help="body frames for the paper's conclusions C1, C3 and C4 side by side (com-mean, "
+        "min-perturbation; default both; docs/min-perturbation.md)",
+    )
+    p.add_argument(
+        "--frames-refine",
+        action="store_true",
+        help="also refine the head-contact gait with its objective in each frame (a refinement per frame)",
+    )
+    p.add_argument(
         "--plot", metavar="DIR", help="also write every figure (fields, paths, templates, dense) into DIR"
     )
     p.add_argument(
@@ -36,6 +47,7 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from oal_gait.mechanics.balance import BalanceError
+    from oal_gait.obstacles.frame_claims import check_frames, frame_claims, side_by_side
     from oal_gait.obstacles.lattice import LatticeError
     from oal_gait.obstacles.post_model import ContactError
     from oal_gait.obstacles.reproduce import Study, claims
@@ -43,8 +55,10 @@ def run(args: argparse.Namespace) -> int:
     try:
         if args.refine_evals < 0:
             raise ValueError(f"--refine-evals must be >= 0, got {args.refine_evals}")
+        frames = check_frames(args.frames.split(","))
         study = Study(dataclasses.replace(settings_from_args(args), refine_evals=args.refine_evals))
         rows = claims(study)
+        by_frame = frame_claims(study, frames, refined=args.frames_refine)
     except (ContactError, LatticeError, BalanceError, ValueError) as e:
         print(f"oal reproduce: {e}", file=sys.stderr)
         return 2
@@ -69,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
         phis, disp = study.dense_sweep()
         opt_plots.plot_dense(study.dense(), phis, disp, study.theta_m, d / "dense_posts.png")
     if args.json:
-        print(json.dumps([dict(r, parameters=params) for r in rows], indent=2))
+        print(json.dumps([dict(r, parameters=params) for r in rows + by_frame], indent=2))
     else:
         print(
             f"model: {params['chain']}, {params['modes']} f_s = {params['fs']}, {params['ground']} ground "
@@ -91,6 +105,9 @@ def run(args: argparse.Namespace) -> int:
                     for r in rs
                 )
             )
+        print("the paper's conclusions C1, C3, C4 by body frame (docs/min-perturbation.md):")
+        for line in side_by_side(by_frame):
+            print("  " + line)
         if args.plot:
             print(f"figures in {args.plot}")
     return 0

@@ -195,28 +195,38 @@ class DenseFields:
     body_length: float
 
 
-def dense_fields(model: Model, w1: np.ndarray, w2: np.ndarray) -> DenseFields:
+def _dense_model(model: Model, frame: str | None) -> Model:
+    """The model in the frame whose lateral and rotational velocity the dense posts hold
+    (default :data:`DENSE_FRAME`; the model itself if it is already in that frame)."""
+    f = DENSE_FRAME if frame is None else frame
+    return model if model.frame == f else model.with_frame(f)
+
+
+def dense_fields(model: Model, w1: np.ndarray, w2: np.ndarray, frame: str | None = None) -> DenseFields:
     """The densely-packed-posts model (Eq. 9) on a grid: forward row and its curl."""
-    m = model.with_frame(DENSE_FRAME)
+    m = _dense_model(model, frame)
     g = connection_grid(m, w1, w2, fixed=("y", "theta"))
     a_x = g.A[..., 0, :]
     curl = np.gradient(a_x[..., 1], g.w1, axis=0) - np.gradient(a_x[..., 0], g.w2, axis=1)
     return DenseFields(w1=g.w1, w2=g.w2, a_x=a_x, height=curl, body_length=float(model.chain.body_length))
 
 
-def dense_displacement(model: Model, path: np.ndarray, velocity: str = "direct") -> float:
+def dense_displacement(
+    model: Model, path: np.ndarray, velocity: str = "direct", frame: str | None = None
+) -> float:
     """Forward displacement (body lengths) of a closed sampled path among dense posts.
 
     With lateral and rotational velocity of the central axis held at zero, the body frame
     only translates along its x axis, so the displacement is the sum of the forward motion
     of every segment: ``velocity="direct"`` solves the balance for each segment's own shape
     step at its midpoint (exact up to the sampling); "connection" is the paper's loop
-    integral of the forward row A_x, trapezoid rule over the samples.
+    integral of the forward row A_x, trapezoid rule over the samples. ``frame``: the body frame
+    the posts hold (default :data:`DENSE_FRAME`).
     """
     p = np.asarray(path, dtype=float)
     if p.ndim != 2 or p.shape[1] != 2 or p.shape[0] < 3:
         raise ContactError(f"path must be (L >= 3, 2) shape samples, got shape {p.shape}")
-    m = model.with_frame(DENSE_FRAME)
+    m = _dense_model(model, frame)
     dw = np.diff(p, axis=0)
     if velocity == "direct":
         moved = float(np.sum(step_velocity(m, 0.5 * (p[1:] + p[:-1]), dw, fixed=("y", "theta")).xi[:, 0]))

@@ -16,7 +16,9 @@ from oal_description.modes import joint_angles
 from oal_gait.gaits import paths as gaitpaths
 from oal_gait.gaits.library import TemplateShape, load_gaits
 from oal_gait.mechanics.connection import Model
+from oal_gait.mechanics.min_perturbation import OffsetField
 from oal_gait.mechanics.reconstruction import TWO_PI, GaitPath
+from oal_gait.obstacles.cycle_frames import cycle_in_frame
 from oal_gait.obstacles.one_post import MAX_TURN_RAD, ClosedCycle, CycleError, closed_cycle, robot_post_offset
 
 HARMONICS = 3
@@ -129,16 +131,19 @@ def score(cycle: ClosedCycle) -> float:
 
 
 def robust_score(
-    model: Model, path: GaitPath, i0: int, side: str, phase: float, n_steps: int, rho: float
+    model: Model, path: GaitPath, i0: int, side: str, phase: float, n_steps: int, rho: float,
+    frame: OffsetField | None = None,
 ) -> tuple[float, ClosedCycle | None]:
     """The design objective: the worst :func:`score` of the nominal post and of posts whose
     centre is :data:`ROBUST_M` nearer to or farther from the midline (docs/gait_design.md), with
-    the nominal cycle; a gait that jams in any of them scores -inf."""
+    the nominal cycle; a gait that jams in any of them scores -inf. ``frame``: the motion measured
+    in a frame offset from com-mean (minimum perturbation coordinates; default com-mean)."""
     nominal: ClosedCycle | None = None
     worst = math.inf
     for d in (0.0, -ROBUST_M, ROBUST_M):
         try:
-            cyc = closed_cycle(model, path, i0, side, phase, n_steps=n_steps, offset=rho + d)
+            cyc = cycle_in_frame(closed_cycle(model, path, i0, side, phase, n_steps=n_steps, offset=rho + d),
+                                 path, float(model.chain.body_length), frame)
         except CycleError:
             return -math.inf, None  # a candidate the model cannot evaluate (e.g. jammed) is never chosen
         nominal = cyc if nominal is None else nominal
@@ -194,6 +199,7 @@ def refine(
     max_evals: int = MAX_EVALS,
     n_steps: int = FINAL_STEPS,
     offset: float | None = None,
+    frame: OffsetField | None = None,
 ) -> Refined:
     """Best Fourier gait and contact phase for a post on link i0 (see module doc).
 
@@ -201,7 +207,7 @@ def refine(
     seed for ``max_evals`` evaluations (deterministic) unless the time budget ends it first
     (then ``budget_hit``; the seeds are always scored in full). All at one
     resolution (``n_steps`` per cycle), so the result is at least as good as every seed at its
-    best phase of the grid.
+    best phase of the grid. ``frame``: the objective's motion in a frame offset from com-mean.
     """
     if not seeds:
         raise CycleError("refinement needs at least one seed gait")
@@ -215,7 +221,7 @@ def refine(
     def evaluate(g: FourierGait, phase: float) -> tuple[float, ClosedCycle | None]:
         nonlocal evals
         evals += 1
-        return robust_score(model, g.path(), i0, side, phase % 1.0, n_steps, rho)
+        return robust_score(model, g.path(), i0, side, phase % 1.0, n_steps, rho, frame)
 
     grid = np.arange(PHASES) / PHASES
     seed_scores: dict[str, tuple[float, float]] = {}
