@@ -23,6 +23,8 @@ from oal_gait.mechanics.reconstruction import TWO_PI, GaitPath, evaluate_gait
 
 #: The frames compared by default.
 DEFAULT_FRAMES = ("com-mean", "min-perturbation")
+#: Estimate errors closer than this (BL) count as a tie between frames.
+TIE_BL = 1e-6
 
 
 def library_path(gait: Gait) -> GaitPath | None:
@@ -128,10 +130,13 @@ def summary(rows: Sequence[FrameRow]) -> dict[str, Any]:
         by_gait: dict[str, dict[str, float]] = {}
         for r in rows:
             by_gait.setdefault(r.gait, {})[r.frame] = r.as_dict()[key]["xy_bl"]
-        out[f"closest_xy_vs_{ref}"] = {
-            f: sum(1 for g in by_gait.values() if len(g) == len(frames) and min(g, key=g.__getitem__) == f)
-            for f in frames
-        }
+        closest = dict.fromkeys([*frames, "tie"], 0)
+        for g in by_gait.values():
+            if len(g) != len(frames):
+                continue
+            vals = sorted(g.values())
+            closest["tie" if vals[1] - vals[0] <= TIE_BL else min(g, key=g.__getitem__)] += 1
+        out[f"closest_xy_vs_{ref}"] = closest
     out["gaits"] = len({r.gait for r in rows})
     return out
 

@@ -29,7 +29,7 @@ from oal_gait.mechanics.connection import Model, offset_field
 from oal_gait.mechanics.min_perturbation import MIN_PERTURBATION, OffsetField
 from oal_gait.mechanics.reconstruction import GaitPath
 from oal_gait.obstacles.cycle_frames import cycle_in_frame, fields_in_frame
-from oal_gait.obstacles.one_post import lattice_cycle
+from oal_gait.obstacles.one_post import CycleError, lattice_cycle
 from oal_gait.obstacles.post_model import PostFields, dense_displacement
 from oal_gait.obstacles.refine import Refined, default_seeds, refine
 from oal_gait.obstacles.reproduce import TOLERANCES, Study, _axis_gap_to_diagonal, _claim, robot_joint_limits
@@ -82,17 +82,22 @@ class FrameStudy(Study):
 
     def exact_lattice(self, i0: int) -> tuple[float, float]:
         """(forward BL, turn rad) per cycle of this frame's best lattice gait for a left post on link
-        i0, closed by its return stroke, exactly, measured in this frame."""
+        i0, closed by its return stroke, exactly, measured in this frame (NaN, NaN where the one-post
+        model cannot run that cycle, e.g. the post would start inside another link)."""
         if i0 not in self._cycles:
             shapes = self.post(i0, "left").optimum.path.shapes
-            cyc, _ = lattice_cycle(
-                self.model,
-                i0,
-                "left",
-                shapes,
-                joint_limit=robot_joint_limits(self.model.chain.n_joints),
-                offset=self.post_offset,
-            )
+            try:
+                cyc, _ = lattice_cycle(
+                    self.model,
+                    i0,
+                    "left",
+                    shapes,
+                    joint_limit=robot_joint_limits(self.model.chain.n_joints),
+                    offset=self.post_offset,
+                )
+            except CycleError:
+                self._cycles[i0] = (math.nan, math.nan)
+                return self._cycles[i0]
             cyc = cycle_in_frame(
                 cyc, GaitPath.polygon(shapes), float(self.model.chain.body_length), self.offset
             )
