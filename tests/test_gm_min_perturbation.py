@@ -3,6 +3,7 @@ its formula, and the net motion of closed gaits the same physics in both frames 
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -209,3 +210,64 @@ def test_shape_outside_the_grid_is_refused(models: tuple[Model, Model]) -> None:
     _, mp = models
     with pytest.raises(FrameError, match="outside the min-perturbation frame's grid"):
         connection(mp, np.array([3.0, 0.0]))
+
+
+# ----------------------------------------------------------------------------- uses of the frame
+
+
+def test_corrected_estimate_is_closer_in_min_perturbation_coordinates() -> None:
+    """Hatton & Choset's promise on anisotropic viscous ground (exact = linearised there): the
+    area integral of DA predicts the net motion better in minimum perturbation coordinates
+    (coarse settings; `oal gm frame-compare` runs the whole library)."""
+    from oal_gait.mechanics.frame_compare import compare_frames, library_gaits, summary
+
+    rows = compare_frames(library_gaits(["travelling_wave", "head_contact_left_ellipse"]), ground="viscous",
+                          drag_ratio=2.0, n_steps=48, n_t=24, n_s=4, mp_grid=9)
+    assert len(rows) == 4
+    err = {(r.gait, r.frame): r.as_dict()["DA_error_vs_exact"]["xy_bl"] for r in rows}
+    for g in ("travelling_wave", "head_contact_left_ellipse"):
+        assert err[(g, "min-perturbation")] < 0.8 * err[(g, "com-mean")]
+    assert summary(rows)["closest_xy_vs_exact"]["min-perturbation"] == 2
+
+
+def test_post_fields_in_the_contact_frame_are_unchanged(models: tuple[Model, Model]) -> None:
+    """V1 moved into the contact link's own frame is V1 (the offset is the identity)."""
+    from oal_gait.obstacles.cycle_frames import fields_in_frame
+    from oal_gait.obstacles.post_model import single_post_fields
+
+    m0, _ = models
+    ax = np.linspace(-0.5, 0.5, 3)
+    f = single_post_fields(m0, 2, "left", ax, ax)
+    same = fields_in_frame(m0, f, m0.with_frame("link:2"))
+    assert np.allclose(same.v1, f.v1, atol=1e-9) and np.allclose(same.v1_theta, f.v1_theta, atol=1e-9)
+    moved = fields_in_frame(m0, f, m0)  # com-mean: another frame, another forward row
+    assert not np.allclose(moved.v1, f.v1, atol=1e-6)
+
+
+def test_reproduce_frames_bad_input_is_one_clear_error() -> None:
+    from oal_gait.obstacles.frame_claims import check_frames
+
+    assert check_frames(["com-mean", " min-perturbation", "com-mean"]) == ["com-mean", "min-perturbation"]
+    allowed = r"--frames: unknown frame.*head.*allowed: com-mean, min-perturbation$"
+    with pytest.raises(ValueError, match=allowed):
+        check_frames(["head"])
+
+
+def test_cli_frame_option(capsys: pytest.CaptureFixture[str]) -> None:
+    """--frame min-perturbation where --frame is accepted; an unknown one is one line listing the allowed."""
+    from oal_bringup.cli import main
+
+    assert main(["gm", "point", "--frame", "tailfin"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unknown frame 'tailfin'" in err[0] and "min-perturbation" in err[0]
+    assert main(["reproduce", "--frames", "com-mean,tailfin"]) == 2
+    assert "allowed: com-mean, min-perturbation" in capsys.readouterr().err
+    argv = ["gm", "frame-compare", "--gaits", "travelling_wave", "--ground", "viscous", "--drag-ratio", "2",
+            "--steps", "16", "--n-t", "16", "--n-s", "2", "--mp-grid", "5", "--json"]
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [r["frame"] for r in out["rows"]] == ["com-mean", "min-perturbation"]
+    assert set(out["summary"]) >= {"DA_error_vs_exact", "closest_xy_vs_exact", "gaits"}
+    assert main(["gm", "point", "--frame", "min-perturbation", "--mp-grid", "5", "--at", "0.2,0.1",
+                 "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["model"]["frame"] == "min-perturbation"
