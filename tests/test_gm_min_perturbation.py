@@ -271,3 +271,6 @@ def test_cli_frame_option(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["gm", "point", "--frame", "min-perturbation", "--mp-grid", "5", "--at", "0.2,0.1",
                  "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["model"]["frame"] == "min-perturbation"
+    assert main(["optimize", "--i0", "1", "--grid", "6", "--frame", "min-perturbation", "--json"]) == 0
+    opt = json.loads(capsys.readouterr().out)
+    assert opt["frame"] == "min-perturbation" and math.isfinite(opt["exact_cycle"]["forward_bl"])

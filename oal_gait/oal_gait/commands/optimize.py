@@ -69,6 +69,14 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     add_model_args(p)
     p.add_argument(
+        "--frame",
+        choices=("contact", "com-mean", "min-perturbation"),
+        default="contact",
+        help="body frame of the objective: contact (the paper: V1 in link i0's frame; cycles measured by "
+        "the centroid), com-mean or min-perturbation (V1, the exact cycles and the refinement's objective "
+        "measured in that frame; docs/min-perturbation.md)",
+    )
+    p.add_argument(
         "--refine",
         action="store_true",
         help="also refine: a smooth closed Fourier gait and its contact phase, optimised on the exact "
@@ -92,13 +100,20 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from oal_gait.mechanics.balance import BalanceError
+    from oal_gait.mechanics.reconstruction import GaitPath
+    from oal_gait.obstacles.cycle_frames import cycle_in_frame
+    from oal_gait.obstacles.frame_claims import FrameStudy
     from oal_gait.obstacles.lattice import LatticeError
     from oal_gait.obstacles.one_post import CycleError, lattice_cycle
     from oal_gait.obstacles.post_model import ContactError, max_joint_angle, path_pose_change
     from oal_gait.obstacles.reproduce import Study, robot_joint_limits
 
     try:
-        study = Study(settings_from_args(args))
+        study = (
+            Study(settings_from_args(args))
+            if args.frame == "contact"
+            else FrameStudy(settings_from_args(args), frame=args.frame)
+        )
         study.lattice  # validates grid and theta_m before any solve  # noqa: B018
         post = study.post(args.i0, args.side, algorithm=args.algorithm)
     except (ContactError, LatticeError, BalanceError, ValueError) as e:
@@ -112,12 +127,15 @@ def run(args: argparse.Namespace) -> int:
         cycle, path_fraction = lattice_cycle(
             study.model, args.i0, args.side, path.shapes, joint_limit=limits, offset=study.post_offset
         )
+        offset = study.offset if isinstance(study, FrameStudy) else None
+        cycle = cycle_in_frame(cycle, GaitPath.polygon(path.shapes), float(body), offset)
     except (ContactError, CycleError, BalanceError, ValueError) as e:
         print(f"oal optimize: {e}", file=sys.stderr)
         return 2
     info = {
         "i0": args.i0,
         "side": args.side,
+        "frame": args.frame,
         "algorithm": args.algorithm,
         "paper": {
             "score_bl": post.displacement_bl,
@@ -171,6 +189,7 @@ def run(args: argparse.Namespace) -> int:
                 default_seeds(study.model, lim, path.shapes),
                 budget_s=args.budget,
                 offset=study.post_offset,
+                frame=offset,
             )
         except (CycleError, BalanceError, ValueError) as e:
             print(f"oal optimize: refinement: {e}", file=sys.stderr)
