@@ -274,3 +274,23 @@ def test_cli_frame_option(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["optimize", "--i0", "1", "--grid", "6", "--frame", "min-perturbation", "--json"]) == 0
     opt = json.loads(capsys.readouterr().out)
     assert opt["frame"] == "min-perturbation" and math.isfinite(opt["exact_cycle"]["forward_bl"])
+
+
+def test_every_library_gait_moves_the_same_up_to_conjugation() -> None:
+    """Every closed gait of the library (f_s = 0.5, mirror images left out): the min-perturbation
+    net motion equals the conjugated com-mean one to within the integration error (measured as the
+    change of the com-mean result from 48 to 96 steps; a wrong frame change would be 1e-3 or more)."""
+    from oal_gait.mechanics.frame_compare import library_gaits, library_path
+
+    m0, mp = Model.default(), Model.default(frame="min-perturbation", mp_grid=7)
+    off = offset_field(mp)
+    gaits = [g for g in library_gaits() if g.fs == 0.5 and not g.name.endswith("_right")]
+    assert len(gaits) >= 15
+    for g in gaits:
+        path = library_path(g)
+        assert path is not None
+        g0, g1 = exact_displacement(m0, path, 48), exact_displacement(mp, path, 48)
+        h0 = off.at(path.position(np.zeros(1)))[0][0]
+        conj = se2_compose(se2_compose(se2_inverse(h0), g0), h0)
+        integration = np.abs(exact_displacement(m0, path, 96) - g0).max()
+        assert np.abs(g1 - conj).max() <= 20 * integration + 1e-9, g.name
