@@ -242,6 +242,24 @@ def test_post_fields_in_the_contact_frame_are_unchanged(models: tuple[Model, Mod
     assert np.allclose(same.v1, f.v1, atol=1e-9) and np.allclose(same.v1_theta, f.v1_theta, atol=1e-9)
     moved = fields_in_frame(m0, f, m0)  # com-mean: another frame, another forward row
     assert not np.allclose(moved.v1, f.v1, atol=1e-6)
+    # independently: move link 2 by its held velocity for a short time and read the com-mean
+    # frame's pose off the kinematics (frame_pose), then its body velocity by a difference quotient
+    from oal_description.chain import frame_pose
+    from oal_description.modes import joint_angles
+    from oal_gait.mechanics.reconstruction import se2_exp
+
+    w, dt = np.array([ax[2], ax[0]]), 1e-6
+    for k in range(2):
+        wd = np.eye(2)[k]
+        xi_c = np.array([f.v1[2, 0, k], 0.0, f.v1_theta[2, 0, k]])
+
+        def pose(x: np.ndarray) -> np.ndarray:
+            return np.array(frame_pose(m0.chain, joint_angles(m0.basis, x), "com-mean", "link:2"))
+
+        g1 = se2_compose(se2_exp(xi_c * dt), pose(w + wd * dt))
+        g0 = se2_compose(se2_exp(-xi_c * dt), pose(w - wd * dt))
+        rel = se2_compose(se2_inverse(g0), g1)  # the com-mean frame's motion over 2 dt, in its axes
+        assert abs(rel[0] / (2 * dt) - moved.v1[2, 0, k]) < 1e-6
 
 
 def test_reproduce_frames_bad_input_is_one_clear_error() -> None:
