@@ -379,7 +379,8 @@ def test_trajectory_plot_marks_head_and_start_and_legend_lists_only_what_is_draw
         head = [ln for ln in ax.lines if ln.get_label() == "head"][0]
         assert head.get_xdata()[0] == pytest.approx(data.midline.points[data.midline.t >= 1.0][0, 0, 0])
         plt.close(fig)
-    common = ["midline every 0.25 s", "head path", "head", "midline at start", "centroid", "start"]
+    common = ["midline every 0.25 s", "head path", "head", "midline at start", "centroid", "start",
+              "forward axis (0.2 BL from the start)"]  # the arrow drawn at the start has its entry
     assert labels[("lateral", None)] == [*common, "neutral post"]
     assert labels[("ahead", None)] == [*common, "detrimental post"]
     assert labels[("lateral", "free")] == common  # no posts drawn: no post entries

@@ -189,7 +189,10 @@ def test_semantics_of_the_subset(prefix):
         env={"OAL_TEST_HOME": "h"},
     )
     assert env_nodes[0].name == "h"
-    assert parse_arguments(["a:=1", "b:="]) == {"a": "1", "b": ""}
+    assert parse_arguments(["a:=1", "b:=x:=", "a:=2"]) == {"a": "2", "b": "x:="}  # ros2 launch's rule
+    for bad in ("b:=", "b", ":=1"):  # refused as ros2 launch refuses them (an empty value too)
+        with pytest.raises(LaunchError, match=f"malformed launch argument '{bad}', expected format"):
+            parse_arguments([bad])
 
 
 @pytest.mark.parametrize(

@@ -244,7 +244,8 @@ def test_rejected_gait_parameters_stop_before_recording(tmp_path):
     with running(gait_node_cmd(tmp_path), env=workspace_env()):
         res = oal_trial("no_such_gait", "--output-dir", str(tmp_path / "bags"), "--repeats", "1", *BENCH)
     assert res.returncode == 1
-    assert "gait_generator rejected gait:" in res.stderr and "no_such_gait" in res.stderr
+    # one atomic set (all of the trial's values or none): the node's reason names the gait
+    assert "gait_generator rejected ['cycles', 'gait'] (none applied): unknown gait 'no_such_gait'" in res.stderr
     assert not (tmp_path / "bags").exists() or not any((tmp_path / "bags").iterdir())
 
 

@@ -9,10 +9,10 @@
   <arg name="trial_name" default="" description="bag directory name ('' = UTC date and time)"/>
   <arg name="arena" default="" description="arena name or file, recorded in the bag's sidecar"/>
 
-  <node pkg="oal_gait" exec="gait_generator" name="gait_generator" output="screen">
+  <node pkg="oal_gait" exec="gait_generator" name="gait_generator" on_exit="shutdown" output="screen">
     <param from="$(var params)"/>
   </node>
-  <node pkg="oal_tracking" exec="trial_recorder" name="trial_recorder" output="screen" if="$(var record)">
+  <node pkg="oal_tracking" exec="trial_recorder" name="trial_recorder" on_exit="shutdown" output="screen" if="$(var record)">
     <param name="output_dir" value="$(var output_dir)"/>
     <param name="trial_name" value="$(var trial_name)"/>
     <param name="arena" value="$(var arena)"/>

@@ -6,6 +6,10 @@
      The bus, the joints and the markers come from the robot description (config/robot.yaml);
      Motive's address from mocap_params. -->
 <launch>
+  <!-- Every node is on_exit="shutdown": when one exits (the driver's port lost, a servo missing, a
+       node killed), the launch stops every other node (SIGINT), as `oal launch` does. The gait
+       generator stops with it (no more joint_commands); a running `oal trial` sees joint_states stop,
+       aborts that trial and marks its trial.yaml `aborted: <reason>` (docs/recording.md). -->
   <arg name="params" description="the experiment's params file (gait_generator parameters)"/>
   <arg name="driver_params" default="$(find-pkg-share oal_description)/config/params/driver.yaml"
        description="ax12_driver parameters"/>
@@ -16,10 +20,10 @@
   <arg name="trial_name" default="" description="bag directory name ('' = UTC date and time)"/>
   <arg name="arena" default="" description="arena name or file, recorded in the bag's sidecar"/>
 
-  <node pkg="oal_driver" exec="ax12_driver" name="ax12_driver" output="screen">
+  <node pkg="oal_driver" exec="ax12_driver" name="ax12_driver" on_exit="shutdown" output="screen">
     <param from="$(var driver_params)"/>
   </node>
-  <node pkg="oal_tracking" exec="mocap_bridge" name="mocap_bridge" output="screen">
+  <node pkg="oal_tracking" exec="mocap_bridge" name="mocap_bridge" on_exit="shutdown" output="screen">
     <param from="$(var mocap_params)"/>
   </node>
   <include file="$(find-pkg-share oal_bringup)/launch/experiment.launch.xml">

@@ -4,6 +4,10 @@
      then the same nodes as robot.launch.xml. `oal demo` runs this file.
        ros2 launch oal_bringup sim.launch.xml        or        oal launch <this file> -->
 <launch>
+  <!-- Every node is on_exit="shutdown": when one exits (the driver's port lost, a servo missing, a
+       node killed), the launch stops every other node (SIGINT), as `oal launch` does. The gait
+       generator stops with it (no more joint_commands); a running `oal trial` sees joint_states stop,
+       aborts that trial and marks its trial.yaml `aborted: <reason>` (docs/recording.md). -->
   <arg name="params" default="$(find-pkg-share oal_description)/config/params/sparse_posts_ellipse.yaml"
        description="the experiment's params file (gait_generator parameters)"/>
   <arg name="driver_params" default="$(find-pkg-share oal_description)/config/params/driver.yaml"
@@ -14,7 +18,7 @@
   <arg name="tty" default="/tmp/oal_mockbus" description="path of the mock bus's pty link (the driver's port)"/>
   <arg name="state_port" default="47011" description="loopback UDP port of the servo state, mock bus to mock world"/>
   <arg name="load_port" default="47012"
-       description="loopback UDP port of the simulated joint torques, mock world to mock bus (present load; '' = none, needed for ground viscous)"/>
+       description="loopback UDP port of the simulated joint torques, mock world to mock bus (present load; none = no load feedback, needed for ground viscous)"/>
   <arg name="natnet_port" default="1510" description="NatNet command port of the mock world's server"/>
   <arg name="natnet_version" default="4.1" description="NatNet version the mock world speaks"/>
   <arg name="mocap_rate_hz" default="120.0" description="mock world's frame rate (Hz)"/>
@@ -27,14 +31,14 @@
   <!-- args: "option=$(var x)" keeps an empty value one argument under ros2 launch too (it splits
        the text around a substitution by itself, so quotes around one do not work there) -->
   <group>
-    <node pkg="oal_driver" exec="mockbus" name="mockbus" output="log"
+    <node pkg="oal_driver" exec="mockbus" name="mockbus" on_exit="shutdown" output="log"
           args="--ids 1-11 --link $(var tty) --state-udp $(var state_port) --load-udp=$(var load_port)"/>
-    <node pkg="oal_sim" exec="mock_world" name="mock_world" output="log"
+    <node pkg="oal_sim" exec="mock_world" name="mock_world" on_exit="shutdown" output="log"
           args="--state-udp $(var state_port) --arena $(var arena) --seed=$(var seed) --ground $(var ground)
                 --command-port $(var natnet_port) --version $(var natnet_version) --rate $(var mocap_rate_hz)
                 --truth-csv=$(var truth_csv) --arena-json=$(var arena_json) --bus-load-udp=$(var load_port)"/>
   </group>
-  <node pkg="oal_driver" exec="ax12_driver" name="ax12_driver" output="screen">
+  <node pkg="oal_driver" exec="ax12_driver" name="ax12_driver" on_exit="shutdown" output="screen">
     <param from="$(var driver_params)"/>
     <param name="port" value="$(var tty)"/>
     <!-- the pty appears when the mock bus is up; ros2 launch starts the nodes together -->
@@ -44,7 +48,7 @@
     <param name="latency_timer_ms" value="16"/>
     <param name="retries" value="3"/>
   </node>
-  <node pkg="oal_tracking" exec="mocap_bridge" name="mocap_bridge" output="screen">
+  <node pkg="oal_tracking" exec="mocap_bridge" name="mocap_bridge" on_exit="shutdown" output="screen">
     <param name="server_address" value="127.0.0.1"/>
     <param name="command_port" value="$(var natnet_port)"/>
   </node>

@@ -32,9 +32,10 @@ import yaml
 from oal_bringup import launcher, rosenv
 from oal_bringup.launch_xml import LaunchError, NodeLaunch, PackageIndex, load_launch
 from oal_bringup.supervisor import Supervisor
-from oal_description.arena import load_arena
+from oal_description.arena import ArenaConfigError, load_arena
 from oal_description.robot import load_robot
-from oal_gait.gaits.library import find_gait
+from oal_driver.mock.options import NO_PORT
+from oal_gait.gaits.library import GaitLibraryError, find_gait
 from oal_sim.world import ShapeDrive, World, simulate_gait
 from oal_tracking.natnet.sim import free_udp_port
 from oal_tracking.trials.analysis import analyze
@@ -66,14 +67,25 @@ class DemoConfig:
     analyze: bool = True
 
     def check(self) -> None:
-        if self.cycles < 1:
-            raise DemoError(f"cycles must be >= 1, got {self.cycles}")
+        if isinstance(self.cycles, bool) or not isinstance(self.cycles, int) or self.cycles < 1:
+            raise DemoError(f"cycles must be an integer >= 1, got {self.cycles!r}")
         for name in ("period_s", "gait_rate_hz", "mocap_rate_hz"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise DemoError(f"{name} must be a finite number > 0, got {value}")
         if not (math.isfinite(self.ramp_s) and self.ramp_s >= 0):
             raise DemoError(f"ramp_s must be >= 0, got {self.ramp_s}")
+
+    def check_names(self) -> None:
+        """The gait and the arena exist (one line naming what is allowed), before anything is made."""
+        try:
+            find_gait(self.gait)
+        except (GaitLibraryError, KeyError) as exc:
+            raise DemoError(f"--gait: {exc}") from None
+        try:
+            load_arena(self.arena, load_robot(), seed=self.seed)
+        except ArenaConfigError as exc:
+            raise DemoError(f"--arena: {exc}") from None
 
 
 @dataclass
@@ -114,7 +126,7 @@ def _sim_nodes(cfg: DemoConfig, env: dict[str, str], run_dir: Path, tty: Path, s
         "natnet_version": cfg.natnet_version, "mocap_rate_hz": str(cfg.mocap_rate_hz),
         "truth_csv": str(truth_csv), "arena_json": str(arena_file), "record": "false",
         # joint torques in N m need the dry-friction force scale: no load feedback on viscous ground
-        "load_port": str(load_port) if cfg.ground == "coulomb" else "",
+        "load_port": str(load_port) if cfg.ground == "coulomb" else NO_PORT,
     }
     try:
         sim = PackageIndex.from_env(env).share("oal_bringup") / "launch" / "sim.launch.xml"
@@ -126,6 +138,7 @@ def _sim_nodes(cfg: DemoConfig, env: dict[str, str], run_dir: Path, tty: Path, s
 def run_demo(cfg: DemoConfig, log: Any = print) -> DemoResult:
     """Run one complete simulated trial through every node; returns where everything is."""
     cfg.check()
+    cfg.check_names()  # a refused run leaves no run folder behind
     t_start = time.monotonic()
     stamp = time.strftime("%Y%m%d_%H%M%S", time.gmtime())
     name = cfg.run_name or f"{stamp}_{cfg.gait}_{cfg.arena}"
@@ -203,8 +216,7 @@ def _run_trial(cfg: DemoConfig, sup: Supervisor, bags: Path, arena_file: Path, l
         if not supervised.wait(lambda: stack.count_publishers("mocap/midline") > 0
                                and stack.count_publishers("joint_states") > 0, 30.0):
             raise DemoError("the bridge or the driver never published (see the logs)")
-        outcome = run_trial(plan, supervised, 1, ask=lambda _: None)
-        log(f"trial done: {outcome.cycles_seen} cycles in {outcome.duration_s:.1f} s -> {outcome.bag}")
+        outcome = run_trial(plan, supervised, 1, ask=lambda _: None)  # it logs "trial 1/1 done: ..."
         return Path(outcome.bag)
     finally:
         stack.close()

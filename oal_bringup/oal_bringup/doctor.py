@@ -175,8 +175,22 @@ def _group_members(gid: int) -> tuple[str, list[str]]:
         return str(gid), []
 
 
+def is_terminal(device: str) -> bool:
+    """The device is a tty (a serial adapter, a pty), not e.g. /dev/null: opened without becoming
+    the controlling terminal and without waiting for carrier, then closed (nothing is sent)."""
+    try:
+        fd = os.open(device, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+    except OSError:
+        return False
+    try:
+        return os.isatty(fd)
+    finally:
+        os.close(fd)
+
+
 def check_serial_port(port: str, access: Callable[[str, int], bool] = os.access) -> Finding:
-    """The port exists, is a character device and this user may read and write it (``access``)."""
+    """The port exists, is a character device, this user may read and write it (``access``) and it
+    is a terminal (a serial port: /dev/null is a readable character device too)."""
     name = "serial port"
     real = os.path.realpath(port)
     if not os.path.exists(port):
@@ -199,7 +213,15 @@ def check_serial_port(port: str, access: Callable[[str, int], bool] = os.access)
         )
     details = {"port": port, "device": real}
     if access(real, os.R_OK | os.W_OK):
-        return Finding(name, OK, f"{port} ({real}) is readable and writable", details=details)
+        if not is_terminal(real):
+            return Finding(
+                name,
+                FAIL,
+                f"{port} ({real}) is a character device but not a terminal (tty): not a serial port",
+                "point `port` at the adapter's tty (/dev/ttyUSB0 or /dev/serial/by-id/...)",
+                details,
+            )
+        return Finding(name, OK, f"{port} ({real}) is a readable and writable tty", details=details)
     group, members = _group_members(st.st_gid)
     user = pwd.getpwuid(os.getuid()).pw_name
     details.update(group=group, user=user)
@@ -409,7 +431,9 @@ def check_servos(cfg: DoctorConfig, bus_factory: Callable[..., Any] | None = Non
                 "servos",
                 FAIL,
                 str(exc),
-                "check the port (oal doctor without --skip serial)",
+                "run oal doctor without --skip serial to check the port"
+                if "serial" in cfg.skip
+                else "see the serial port finding; check the adapter's cable and power",
                 {"port": cfg.port},
             )
         ]
@@ -503,8 +527,9 @@ def check_motive(spec: MotiveSpec) -> list[Finding]:
                 f"no answer from a NatNet server at {where} ({mode}) within {spec.listen_s:g} s",
                 "start Motive on that PC; in its Streaming pane enable 'Broadcast Frame Data', set "
                 "'Local Interface' to the network this PC is on, and allow UDP 1510/1511 through its "
-                "firewall; check server_address",
-                {"server": where},
+                "firewall; check server_address; on a PC with several network cards give "
+                f"--local-address <this PC's address on the Motive network> (now {spec.local_address})",
+                {"server": where, "local_address": spec.local_address},
             )
         ]
     out = [

@@ -5,7 +5,7 @@ Supported, with the meaning ``ros2 launch`` gives them (docs.ros.org, "Migrating
 files" / "Using XML, YAML and Python for ROS 2 launch files"):
 
 - tags ``launch``, ``arg`` (name, default, description), ``let`` (name, value),
-  ``node`` (pkg, exec, name, namespace, output, args) with ``param`` (name + value, or
+  ``node`` (pkg, exec, name, namespace, output, args, on_exit="shutdown") with ``param`` (name + value, or
   from) and ``remap`` (from, to), ``include`` (file) with ``arg`` (name, value),
   ``group``; ``if`` / ``unless`` on node, include and group;
 - substitutions ``$(var NAME)``, ``$(find-pkg-share PKG)``, ``$(env NAME [DEFAULT])``.
@@ -30,13 +30,16 @@ import yaml
 TAGS = ("launch", "arg", "let", "node", "param", "remap", "include", "group")
 SUBSTITUTIONS = ("var", "find-pkg-share", "env")
 OUTPUTS = ("screen", "log", "both")
+#: ``on_exit`` values of a node: ``shutdown`` ends the whole launch when the node exits (the only
+#: value the XML frontend of launch takes; ROS 1's required="true").
+ON_EXIT = ("shutdown",)
 _CONDITION = frozenset({"if", "unless"})
 _ATTRIBUTES: dict[str, frozenset[str]] = {
     "launch": frozenset(),
     "arg": frozenset({"name", "default", "description"}),
     "include_arg": frozenset({"name", "value"}),
     "let": frozenset({"name", "value"}),
-    "node": frozenset({"pkg", "exec", "name", "namespace", "output", "args"}) | _CONDITION,
+    "node": frozenset({"pkg", "exec", "name", "namespace", "output", "args", "on_exit"}) | _CONDITION,
     "param": frozenset({"name", "value", "from"}),
     "remap": frozenset({"from", "to"}),
     "include": frozenset({"file"}) | _CONDITION,
@@ -140,6 +143,7 @@ class NodeLaunch:
     cmd: tuple[str, ...]
     output: str
     where: str
+    on_exit: str | None = None  # "shutdown": the launch ends when this node exits
 
 
 @dataclass
@@ -317,6 +321,9 @@ def _node(el: _Element, scope: _Scope, run: _Run, path: Path, where: str) -> Nod
     output = sub(el.attrib.get("output", "log"))
     if output not in OUTPUTS:
         raise LaunchError(f"{where}: output={output!r}; allowed: {', '.join(OUTPUTS)}")
+    on_exit = sub(el.attrib["on_exit"]) if "on_exit" in el.attrib else None
+    if on_exit is not None and on_exit not in ON_EXIT:
+        raise LaunchError(f"{where}: on_exit={on_exit!r}; allowed: {', '.join(ON_EXIT)}")
     try:
         args = shlex.split(sub(el.attrib.get("args", "")))
     except ValueError as exc:
@@ -344,7 +351,7 @@ def _node(el: _Element, scope: _Scope, run: _Run, path: Path, where: str) -> Nod
             ]
     label = "/".join(p for p in ((namespace or "").strip("/"), name or exe) if p)
     cmd = (str(executable), *args, *(["--ros-args", *ros] if ros else []))
-    return NodeLaunch(label, pkg, exe, cmd, output, where)
+    return NodeLaunch(label, pkg, exe, cmd, output, where, on_exit)
 
 
 def _typed(text: str) -> str:
@@ -373,12 +380,15 @@ def _file(path: Path, scope: _Scope, run: _Run) -> None:
 
 
 def parse_arguments(items: Sequence[str]) -> dict[str, str]:
-    """``name:=value`` command-line launch arguments."""
+    """``name:=value`` command-line launch arguments, by ``ros2 launch``'s rule: no ``:=``, an empty
+    name or an empty value (``name:=``) is refused (its message), the last of a name wins. A
+    launch file's "none" is therefore a word (``load_port:=none``), never an empty value."""
     out = {}
     for item in items:
-        name, sep, value = item.partition(":=")
-        if not sep or not name:
-            raise LaunchError(f"launch argument {item!r}: expected name:=value")
+        n = item.count(":=")
+        if n == 0 or item.startswith(":=") or (n == 1 and item.endswith(":=")):
+            raise LaunchError(f"malformed launch argument {item!r}, expected format '<name>:=<value>'")
+        name, _, value = item.partition(":=")
         out[name] = value
     return out
 

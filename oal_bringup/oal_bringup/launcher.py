@@ -1,8 +1,10 @@
 """Run the processes of a launch file under the :class:`~oal_bringup.supervisor.Supervisor`.
 
 `oal launch` and the demo go through here: every node of the file becomes a supervised
-process (own session, log file), started in file order. A node that exits stops the rest
-(a trial must not go on without one of its nodes); SIGINT/SIGTERM stop them all, last first.
+process (own session, log file), started in file order. A node marked ``on_exit="shutdown"``
+(every node of the project's files) that exits stops the rest, as ``ros2 launch`` does (a trial
+must not go on without one of its nodes); one without it exits alone and the others go on, as
+there too. SIGINT/SIGTERM stop them all, last first.
 """
 
 from __future__ import annotations
@@ -95,11 +97,26 @@ class _Echo:
                 self._out(f"[{name}] {line}")
 
 
+def last_line(text: str) -> str:
+    """The last non-empty line of a log (a node's own one-line error, as it exits)."""
+    return next((ln.strip() for ln in reversed(text.splitlines()) if ln.strip()), "")
+
+
 def run(nodes: Sequence[NodeLaunch], env: Mapping[str, str], log_dir: Path, stop: threading.Event,
         out: Callable[[str], None] = print) -> int:
-    """Start every node, echo the screen ones, stop all on ``stop`` or when one exits; exit code."""
+    """Start every node, echo the screen ones, stop all on ``stop`` or when an on_exit="shutdown"
+    node exits; exit code."""
+    by_name = {process_name(n): n for n in nodes}
+    exited: dict[str, int] = {}  # nodes without on_exit="shutdown" that ended (the others went on)
     with Supervisor(log_dir) as sup:
         echo = _Echo(sup, nodes, out)
+
+        def said(exc: ProcessDied) -> str:
+            # a log-only node's last line (its error) is shown here; a screen node's is already shown
+            node = by_name.get(exc.name)
+            line = last_line(exc.log_tail) if node is not None and node.output == "log" else ""
+            return f": {line}" if line else ""
+
         try:
             for spec in specs(nodes, env):
                 sup.start(spec)
@@ -109,12 +126,21 @@ def run(nodes: Sequence[NodeLaunch], env: Mapping[str, str], log_dir: Path, stop
                 )
             while not stop.wait(0.1):
                 echo.poll()
-                sup.check()
+                try:
+                    sup.check(ignore=exited)
+                except ProcessDied as exc:
+                    node = by_name.get(exc.name)
+                    if node is None or node.on_exit == "shutdown" or exc.name in exited:
+                        raise
+                    echo.poll()
+                    exited[exc.name] = exc.returncode
+                    out(f"[oal launch] {exc.name} exited with code {exc.returncode} (log {exc.log_path})"
+                        f"{said(exc)}; the others go on (it has no on_exit=\"shutdown\")")
         except ProcessDied as exc:
             echo.poll()
             out(
-                f"[oal launch] {exc.name} exited with code {exc.returncode} (log {exc.log_path}); stopping "
-                "the others"
+                f"[oal launch] {exc.name} exited with code {exc.returncode} (log {exc.log_path}){said(exc)}; "
+                "stopping the others"
             )
             codes = sup.stop_all()
             out(f"[oal launch] exit codes: {codes}")
@@ -127,5 +153,5 @@ def run(nodes: Sequence[NodeLaunch], env: Mapping[str, str], log_dir: Path, stop
         codes = sup.stop_all()
         echo.poll()
         out(f"[oal launch] exit codes: {codes}")
-        bad = {k: v for k, v in codes.items() if v not in (0, None)}
+        bad = {k: v for k, v in {**codes, **exited}.items() if v not in (0, None)}
         return 1 if bad else 0

@@ -13,7 +13,7 @@ import re
 import signal
 import subprocess
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -114,9 +114,12 @@ class Supervisor:
         )
 
     # -- watching -------------------------------------------------------------
-    def check(self) -> None:
-        """Raise ProcessDied if a process that should run has exited (or one that may exit failed)."""
+    def check(self, ignore: Collection[str] = ()) -> None:
+        """Raise ProcessDied if a process that should run has exited (or one that may exit failed);
+        processes named in ``ignore`` are known to have ended."""
         for m in self._managed:
+            if m.spec.name in ignore:
+                continue
             rc = m.proc.poll()
             if rc is None:
                 continue

@@ -24,7 +24,7 @@ from pathlib import Path
 from types import FrameType
 from typing import IO, Any
 
-from oal_driver.mock.options import add_arguments
+from oal_driver.mock.options import LINGER_S, add_arguments
 from oal_driver.mock.servo import SimServo
 from oal_driver.protocol import packet as p1
 from oal_driver.protocol.units import baud_register, byte_time_s
@@ -33,6 +33,11 @@ STATE_PERIOD_S = 0.010
 STEP_S = 0.004  # physics resolution of the simulated servos
 OTHER_MODEL = 18  # AX-18A: what --wrong-model servos report
 PARSER_RESET_S = 0.050  # a packet left incomplete this long is dropped (servo rx timeout)
+#: After SIGINT the bus serves on until its host has been quiet this long (the driver has done its
+#: shutdown writes and closed the port), at most ``linger_s``: the servos outlive the driver, as
+#: powered servos do when `ros2 launch` signals every node at once. SIGTERM (or a second SIGINT)
+#: ends it at once, as pulling the adapter does.
+QUIET_S = 1.0
 
 
 def parse_ids(spec: str | Iterable[int]) -> list[int]:
@@ -337,8 +342,11 @@ class MockBusServer:
         control_udp: int | None = None,
         vanish_after_s: float | None = None,
         load_udp: int | None = None,
+        linger_s: float = LINGER_S,
     ) -> None:
         self.bus = bus
+        self.linger_s = linger_s
+        self._stop_at: float | None = None  # monotonic time of the SIGINT that began the linger
         self.byte_s = byte_time_s(baud)
         self.wire_time = wire_time
         self.latency_s = latency_s
@@ -381,6 +389,19 @@ class MockBusServer:
     def stop(self, *_: object) -> None:
         self._running = False
 
+    def stop_when_quiet(self) -> None:
+        """Serve on until the host has sent nothing for QUIET_S (at most linger_s); a second call stops."""
+        if self._stop_at is not None or self.linger_s <= 0:
+            self.stop()
+        else:
+            self._stop_at = time.monotonic()
+
+    def _lingered(self, now: float, last_rx: float) -> bool:
+        if self._stop_at is None:
+            return False
+        quiet = now - max(last_rx, self._stop_at) >= QUIET_S and not self._pending
+        return quiet or now - self._stop_at >= self.linger_s
+
     def vanish(self) -> None:
         """The adapter is unplugged: pty closed, link removed (the process keeps running)."""
         if self.vanished:
@@ -413,11 +434,13 @@ class MockBusServer:
         wall_offset = time.time() - start
         while self._running:
             now = time.monotonic()
+            if self._lingered(now, last_rx):
+                break
             if self.bus.vanish_requested or (
                 self.vanish_after_s is not None and now - start >= self.vanish_after_s
             ):
                 self.vanish()
-            due = [t for t, _ in self._pending] + [next_state]
+            due = [t for t, _ in self._pending] + [next_state] + ([now + 0.05] if self._stop_at else [])
             if self.wire_time and self._bus_free > now:
                 due.append(self._bus_free)
             timeout = max(0.0, min(due) - now)
@@ -627,6 +650,8 @@ def serve(args: Any) -> int:
         raise ValueError("--latency-ms needs --wire-time (latency is part of the wire-time emulation)")
     if args.latency_ms < 0:
         raise ValueError(f"--latency-ms must be >= 0, got {args.latency_ms}")
+    if not (math.isfinite(args.linger) and args.linger >= 0):
+        raise ValueError(f"--linger must be a number >= 0, got {args.linger}")
     baud_value = baud_register(args.baud)  # the servos' EEPROM 4 matches the bus rate
     bus = MockBus(ids, seed=args.seed, initial_ticks=args.initial_ticks)
     bus.faults.missing = bus.on_bus(args.missing or "", "--missing")
@@ -660,10 +685,14 @@ def serve(args: Any) -> int:
         control_udp=args.control_udp,
         vanish_after_s=args.port_vanish_after,
         load_udp=args.load_udp,
+        linger_s=args.linger,
     )
 
     def on_signal(signum: int, frame: FrameType | None) -> None:
-        server.stop()
+        if signum == signal.SIGINT:
+            server.stop_when_quiet()  # what launch sends every node at once: let the driver finish
+        else:
+            server.stop()
 
     def on_vanish(signum: int, frame: FrameType | None) -> None:
         bus.vanish_requested = True

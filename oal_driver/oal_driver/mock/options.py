@@ -4,10 +4,28 @@ from __future__ import annotations
 
 import argparse
 
+#: After SIGINT the mock bus serves on at most this long (bus_server.QUIET_S: until its host is quiet).
+LINGER_S = 4.0
+
+#: The launch files' value for "no port": `ros2 launch` refuses an empty `name:=` on its command line.
+NO_PORT = "none"
+
+
+def parse_optional_port(text: str) -> int | None:
+    """A UDP port 1..65535, or None for ``none`` (and for '', a launch file's empty default)."""
+    if text.strip().lower() in ("", NO_PORT):
+        return None
+    port = int(text)
+    if not 1 <= port <= 65535:
+        raise ValueError(f"port {port} is not in 1..65535")
+    return port
+
 
 def _optional_port(text: str) -> int | None:
-    """A UDP port, or '' for none (a launch file's empty argument)."""
-    return None if text == "" else int(text)
+    try:
+        return parse_optional_port(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"need a port 1..65535 or {NO_PORT}, got {text!r}") from None
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -92,5 +110,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="take the simulated world's torque per servo on this loopback UDP port (JSON "
         '{"torque_nm": {"<id>": N m}}), reported as present load up to the torque limit '
         "('' = none)",
+    )
+    p.add_argument(
+        "--linger",
+        type=float,
+        default=LINGER_S,
+        metavar="S",
+        help="after SIGINT, serve on until the host has been quiet for 1 s, at most S seconds (the "
+        "servos outlive the driver's shutdown writes; 0 = stop at once); SIGTERM stops at once "
+        "(default %(default)s)",
     )
     p.add_argument("--seed", type=int, help="random seed for probabilistic faults")

@@ -18,6 +18,16 @@ def _optional_int(text: str) -> int | None:
     return None if text == "" else int(text)
 
 
+def _optional_port(text: str) -> int | None:
+    """A UDP port, or ``none`` ('' too) for no port: ``ros2 launch`` refuses an empty ``name:=``."""
+    from oal_driver.mock.options import NO_PORT, parse_optional_port
+
+    try:
+        return parse_optional_port(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"need a port 1..65535 or {NO_PORT}, got {text!r}") from None
+
+
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser(
         "mock-world", help="simulated body among obstacles, driven by the mock bus, streamed over NatNet",
@@ -87,11 +97,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--bus-load-udp",
-        type=_optional_int,
+        type=_optional_port,
         default=None,
         metavar="PORT",
         help="send the simulated yaw joint torques to the mock bus's --load-udp PORT (present load "
-        "and joint_states effort then carry them; '' = none)",
+        "and joint_states effort then carry them; none (or '') = no load feedback)",
     )
     p.set_defaults(func=run)
 
@@ -99,6 +109,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import json
     import signal
+    import sys
     import threading
 
     from oal_description.arena import load_arena
@@ -129,7 +140,13 @@ def run(args: argparse.Namespace) -> int:
         except (GaitLibraryError, PostAtError) as exc:
             raise SystemExit(f"oal mock-world: {exc}") from None
     else:
-        arena = load_arena(args.arena, robot=robot, seed=args.seed)
+        from oal_description.arena import ArenaConfigError
+
+        try:
+            arena = load_arena(args.arena, robot=robot, seed=args.seed)
+        except ArenaConfigError as exc:  # one line (a bad configuration: exit 2), no traceback
+            print(f"oal mock-world: error: --arena: {exc}", file=sys.stderr, flush=True)
+            return 2
     if args.arena_json:
         with open(args.arena_json, "w") as fh:
             json.dump(arena.to_dict(), fh, indent=2)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -17,10 +18,16 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "else the layout stored in the bag's trial.yaml): post contacts, tau/T, attack angles, "
         "beneficial/detrimental/neutral contacts. Across bags: p_detrimental and mean/std/n "
         "tables per gait and vs gait parameter. With --report DIR, a markdown report with plots. "
-        "A bag that cannot be analysed is reported (naming the file) and the others go on; the "
-        "exit code is then 1.",
+        "A bag that cannot be analysed is reported (naming the file, and the `aborted:` reason its "
+        "trial.yaml recorded) and the others go on; the exit code is then 1. An --arena that differs "
+        "from a bag's recorded arena is stated, with the contacts under both.",
     )
-    p.add_argument("bags", nargs="+", metavar="BAG", help="bag directories (with metadata.yaml)")
+    p.add_argument(
+        "bags",
+        nargs="+",
+        metavar="BAG",
+        help="bag directories (with metadata.yaml), or folders holding bags (each bag in it, by name)",
+    )
     p.add_argument(
         "--arena", metavar="FILE", help="arena file or name (default: the one in each bag's sidecar)"
     )
@@ -46,9 +53,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from oal_description.robot import RobotConfigError
-    from oal_tracking.trials.analysis import AnalysisError, analyze
+    from oal_tracking.trials.analysis import AnalysisError, analyze, override_text
     from oal_tracking.trials.bagio import BagError
-    from oal_tracking.trials.plots import ReportError, write_report
+    from oal_tracking.trials.plots import ReportError, check_report_dir, failure_text, write_report
     from oal_tracking.trials.sidecar import SidecarError
 
     def progress(text: str) -> None:
@@ -56,10 +63,12 @@ def run(args: argparse.Namespace) -> int:
             print(f"oal analyze: {text}", file=sys.stderr, flush=True)
 
     try:
+        if args.report:  # before any bag is read: a refused report folder costs no analysis
+            check_report_dir(args.report)
         result, kept = analyze(args.bags, arena_file=args.arena, robot_file=args.robot, progress=progress)
-        for f in result["failed"]:
-            print(f"oal analyze: error: {f['error']}", file=sys.stderr)
-        if args.report and kept:
+        for f in result["failed"]:  # the one line of each failure (stdout's summary only counts them)
+            print(f"oal analyze: error: {failure_text(f)}", file=sys.stderr)
+        if args.report and (kept or result["failed"]):
             progress(f"writing the report of {len(kept)} trials into {args.report}")
             result["report"] = str(write_report(args.report, result, kept))
     except (BagError, AnalysisError, ReportError, SidecarError, RobotConfigError) as exc:
@@ -78,10 +87,14 @@ def run(args: argparse.Namespace) -> int:
             f"{r['bag']}: {r['gait']}, {r['cycles']} cycles, {r['displacement_per_cycle_bl']:+.3f} BL/cycle, "
             f"{r['speed_bl_per_s']:+.4f} BL/s, tau/T {cf}, {len(r['contacts'])} contacts"
         )
+        if r.get("arena_override"):
+            print(f"  arena: {override_text(r['arena_override'])}")
         for w in r["warnings"]:
             print(f"  warning: {w}")
-    for f in result["failed"]:
-        print(f"{f['bag']}: FAILED ({f['error']})")
+    if result["failed"]:
+        n, total = len(result["failed"]), len(result["failed"]) + len(result["bags"])
+        names = ", ".join(Path(f["bag"]).name for f in result["failed"])
+        print(f"FAILED: {n} of {total} bags not analysed ({names}; each error above)")
     pd = result["p_detrimental"]
     print(f"p_detrimental: {'-' if pd is None else f'{pd:.3f}'}")
     for g, s in result["summary"]["by_gait"].items():

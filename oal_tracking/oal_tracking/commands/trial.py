@@ -72,9 +72,9 @@ def run(args: argparse.Namespace) -> int:
             prompt=args.prompt,
             allow_missing=tuple(args.allow_missing),
             stale_s=args.stale,
+            # checked by the generator's table before anything is sent: a refused trial leaves it as it was
+            overrides={} if args.period is None else {"period_s": args.period},
         )
-        if args.period is not None:
-            plan.parameters["period_s"] = float(args.period)
         from oal_tracking.trials.runner_node import run_plan
 
         def log(text: str) -> None:  # progress: stderr with --json, else stdout; at once either way

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -190,6 +190,88 @@ def trial_arena(data: TrialData, arena_file: str | Path | None, robot: Any) -> A
     return None
 
 
+def same_layout(a: Any, b: Any) -> bool:
+    """Two arenas put the same posts (centres, radius) and walls in the same places (names aside)."""
+    return bool(
+        a.posts.shape == b.posts.shape
+        and a.walls.shape == b.walls.shape
+        and np.allclose(a.posts, b.posts, rtol=0.0, atol=1e-9)
+        and np.allclose(a.walls, b.walls, rtol=0.0, atol=1e-9)
+        and (not a.n_posts or abs(a.post_radius_m - b.post_radius_m) <= 1e-9)
+    )
+
+
+def arena_override(data: TrialData, given: Any, robot: Any, row: dict[str, Any]) -> dict[str, Any] | None:
+    """What ``--arena`` changed against the arena the trial recorded (None: it recorded none).
+
+    The trial is analysed with the recorded layout too, so the report shows both contact counts.
+    """
+    recorded = trial_arena(data, None, robot)
+    if recorded is None:
+        return None
+    same = same_layout(given, recorded)
+    out: dict[str, Any] = {
+        "given": given.name,
+        "recorded": recorded.name,
+        "same_layout": same,
+        "contacts": len(row["contacts"]),
+        "contacts_with_recorded": len(row["contacts"]),
+    }
+    if not same:
+        try:
+            alt, _ = analyze_trial(replace(data, warnings=[]), robot, recorded)
+            out["contacts_with_recorded"] = len(alt["contacts"])
+        except AnalysisError as exc:
+            out["contacts_with_recorded"] = None
+            out["recorded_error"] = str(exc)
+    return out
+
+
+def override_text(o: dict[str, Any]) -> str:
+    """One line saying what --arena changed (for the terminal and the report)."""
+    head = f"--arena {o['given']} overrides the recorded arena {o['recorded']}"
+    if o["same_layout"]:
+        return f"{head} (the same layout)"
+    n = o["contacts_with_recorded"]
+    return (
+        f"{head}, a different layout: {o['contacts']} contacts with {o['given']}, "
+        f"{'-' if n is None else n} with the recorded {o['recorded']}"
+    )
+
+
+def expand_bags(paths: Sequence[str | Path]) -> list[str | Path]:
+    """Each path as given, except a folder that is no bag but holds bags: its bags, sorted by name.
+
+    A bag is a directory with ``metadata.yaml``; a folder with neither stays (and fails as no bag).
+    """
+    out: list[str | Path] = []
+    for p in paths:
+        d = Path(p)
+        if d.is_dir() and not (d / "metadata.yaml").exists():
+            inner = sorted(c for c in d.iterdir() if c.is_dir() and (c / "metadata.yaml").is_file())
+            if inner:
+                out.extend(inner)
+                continue
+        out.append(p)
+    return out
+
+
+def _recorded_abort(bag: str | Path) -> dict[str, Any]:
+    """The ``aborted:`` reason (and completeness) a failed bag's sidecar recorded, when it can be read."""
+    try:
+        side = read_sidecar(bag) if Path(bag).is_dir() else None
+    except SidecarError:
+        return {}
+    if not side:
+        return {}
+    out: dict[str, Any] = {}
+    if side.get("aborted"):
+        out["aborted"] = str(side["aborted"])
+    if "complete" in side:
+        out["complete"] = side["complete"]
+    return out
+
+
 def gait_parameter_values(gait: str | None, given: dict[str, Any]) -> dict[str, float]:
     """phi, theta, amplitude, ... of a trial: as recorded, else from the gait library template."""
     out = {k: float(v) for k, v in given.items() if k in PARAMETERS and isinstance(v, int | float)}
@@ -326,10 +408,13 @@ def analyze(
     """Analyse bags; returns the JSON result and (data, metrics, arena) per bag for the report.
 
     A bag that cannot be analysed does not stop the others: it is listed in ``result["failed"]``
-    with its error (which names the file). ``progress`` gets a line per bag.
+    with its error (which names the file) and the ``aborted:`` reason its sidecar recorded. A
+    folder that holds bags stands for its bags. With ``arena_file``, each row's
+    ``arena_override`` compares it with the recorded arena. ``progress`` gets a line per bag.
     """
     if not bags:
         raise AnalysisError("no bags given")
+    bags = expand_bags(bags)
     robot = load_robot(robot_file)
     if arena_file:  # one arena for every bag: a bad file is an error of the command, not of a bag
         try:
@@ -344,9 +429,14 @@ def analyze(
             data = load_trial(b, robot)
             arena = trial_arena(data, arena_file, robot)
             row, res = analyze_trial(data, robot, arena)
+            if arena_file:
+                over = arena_override(data, arena, robot, row)
+                row["arena_override"] = over
         except (BagError, AnalysisError, SidecarError) as exc:
             text = str(exc)
-            failed.append({"bag": str(b), "error": text if str(b) in text else f"{b}: {text}"})
+            failed.append(
+                {"bag": str(b), "error": text if str(b) in text else f"{b}: {text}", **_recorded_abort(b)}
+            )
             continue
         rows.append(row)
         kept.append((data, res, arena))
@@ -371,4 +461,13 @@ def analyze(
     return result, kept
 
 
-__all__ = ["AnalysisError", "BagError", "analyze", "analyze_trial", "load_trial", "trial_arena"]
+__all__ = [
+    "AnalysisError",
+    "BagError",
+    "analyze",
+    "analyze_trial",
+    "expand_bags",
+    "load_trial",
+    "override_text",
+    "trial_arena",
+]

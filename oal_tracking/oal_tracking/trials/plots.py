@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from oal_tracking.trials import metrics as M
+from oal_tracking.trials.analysis import override_text
 
 KIND_COLOURS = {M.BENEFICIAL: "tab:green", M.DETRIMENTAL: "tab:red", M.NEUTRAL: "tab:blue"}
 METRIC_LABELS = {
@@ -49,10 +50,12 @@ def trajectory_figure(data: Any, res: M.TrialMetrics, arena: Any, body_length_m:
     """The trajectory plot: posts/walls (touched posts coloured by kind), midline snapshots with the
     head marked, the centroid path from its start (marked, with the forward axis), the head's path.
 
-    Every legend entry is something drawn: a post kind only if a post of that kind is drawn.
+    Every legend entry is something drawn (a post kind only if a post of that kind is drawn; the
+    forward-axis arrow too), and the legend stands outside the axes, right of the data, so it
+    hides nothing; the title is fitted to the figure's width.
     """
     plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(7, 5))
+    fig, ax = plt.subplots(figsize=(9, 5), layout="constrained")
     w0, w1 = res.cycles[0].t_start, res.cycles[-1].t_end
     drawn_kinds: list[str] = []
     if arena is not None:
@@ -113,6 +116,7 @@ def trajectory_figure(data: Any, res: M.TrialMetrics, arena: Any, body_length_m:
             )
     p = data.pose
     sel = (p.t >= w0) & (p.t <= w1)
+    arrow = []
     if sel.any():
         ax.plot(p.xy[sel, 0], p.xy[sel, 1], color="tab:orange", lw=2, label="centroid", zorder=4)
         ax.plot(*p.xy[sel][0], "o", color="tab:orange", mec="k", ms=7, zorder=5, label="start")
@@ -122,6 +126,12 @@ def trajectory_figure(data: Any, res: M.TrialMetrics, arena: Any, body_length_m:
             xytext=p.xy[sel][0],
             arrowprops={"arrowstyle": "->", "color": "tab:orange"},
         )
+        arrow = [  # the annotation has no legend entry of its own: a proxy of the same look
+            plt.Line2D(
+                [], [], color="tab:orange", marker="$\u2192$", ms=14, ls="",
+                label="forward axis (0.2 BL from the start)",
+            )
+        ]
     xs = np.concatenate([p.xy[sel, 0], ml.points[..., 0].ravel() if ml is not None else []])
     ys = np.concatenate([p.xy[sel, 1], ml.points[..., 1].ravel() if ml is not None else []])
     if np.isfinite(xs).any():
@@ -142,12 +152,28 @@ def trajectory_figure(data: Any, res: M.TrialMetrics, arena: Any, body_length_m:
         )
         for k in drawn_kinds
     ]
-    ax.legend(handles=[*ax.get_legend_handles_labels()[0], *posts], fontsize=8, loc="best")
-    ax.set_title(
-        f"{data.bag.name}: {len(res.cycles)} cycles, {np.mean(res.displacement_per_cycle_bl):.3f} BL/cycle"
+    ax.legend(  # right of the axes: constrained layout makes room for it
+        handles=[*ax.get_legend_handles_labels()[0], *arrow, *posts],
+        fontsize=8,
+        loc="upper left",
+        bbox_to_anchor=(1.02, 1.0),
+        borderaxespad=0.0,
     )
-    fig.tight_layout()
+    title = ax.set_title(
+        f"{data.bag.name}\n{len(res.cycles)} cycles, {np.mean(res.displacement_per_cycle_bl):.3f} BL/cycle",
+        fontsize=10,
+    )
+    fit_width(fig, title)
     return fig
+
+
+def fit_width(fig: Any, text: Any, margin: float = 0.98, smallest: float = 5.0) -> None:
+    """Shrink a title's font until it fits the figure's width (long bag names; a half point a step)."""
+    while True:
+        fig.canvas.draw()
+        if text.get_window_extent().width <= margin * fig.bbox.width or text.get_fontsize() <= smallest:
+            return
+        text.set_fontsize(text.get_fontsize() - 0.5)
 
 
 def plot_trajectory(path: Path, data: Any, res: M.TrialMetrics, arena: Any, body_length_m: float) -> Path:
@@ -198,25 +224,36 @@ def plot_gaits(path: Path, by_gait: dict[str, dict[str, Any]]) -> Path:
 
 
 def plot_joint_tracking(path: Path, data: Any) -> Path | None:
-    """Commanded vs achieved angle of each yaw joint over the trial."""
+    """Commanded vs achieved angle of each yaw joint over the trial (:func:`joints_figure`)."""
+    fig = joints_figure(data)
+    if fig is None:
+        return None
+    fig.savefig(path, dpi=100)
+    _pyplot().close(fig)
+    return path
+
+
+def joints_figure(data: Any) -> Any:
+    """One panel per yaw joint; the legend above the panels (it covers no joint), the title fitted."""
     cmd, st = data.commands, data.states
     if cmd is None or st is None:
         return None
     plt = _pyplot()
     n = len(cmd.names)
-    fig, axes = plt.subplots(n, 1, figsize=(7, 1.4 * n + 0.8), sharex=True, squeeze=False)
+    fig, axes = plt.subplots(
+        n, 1, figsize=(7, 1.4 * n + 1.2), sharex=True, squeeze=False, layout="constrained"
+    )
     for j, ax in enumerate(axes[:, 0]):
         ax.plot(cmd.t, cmd.q[:, j], color="k", lw=1, label="commanded")
         ax.plot(st.t, st.q[:, j], color="tab:orange", lw=1, ls="--", label="achieved")
         ax.set_ylabel(f"{cmd.names[j]}\n(rad)", fontsize=7)
         ax.grid(alpha=0.3)
-    axes[0, 0].legend(fontsize=7, loc="upper right")
     axes[-1, 0].set_xlabel("time (s)")
-    fig.suptitle(f"{data.bag.name}: commanded vs achieved joint angles")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    title = fig.suptitle(f"{data.bag.name}\ncommanded vs achieved joint angles", fontsize=10)
+    # above the first panel, right-aligned: it covers none of joint_1's curves
+    axes[0, 0].legend(fontsize=7, loc="lower right", bbox_to_anchor=(1.0, 1.02), ncols=2, borderaxespad=0.0)
+    fit_width(fig, title)
+    return fig
 
 
 def _fmt(s: dict[str, Any] | None, digits: int = 3) -> str:
@@ -226,16 +263,42 @@ def _fmt(s: dict[str, Any] | None, digits: int = 3) -> str:
     return f"{s['mean']:.{digits}f}{std} (n={s['n']})"
 
 
-def write_report(
-    report_dir: str | Path, result: dict[str, Any], kept: Sequence[tuple[Any, Any, Any]]
-) -> Path:
-    """Write ``report.md`` and its plots into ``report_dir`` (must be new or empty)."""
+def check_report_dir(report_dir: str | Path) -> Path:
+    """The report folder, if it can take a report (new or empty); else ReportError. `oal analyze`
+    asks before reading any bag, :func:`write_report` again before writing."""
     d = Path(report_dir)
     if d.exists() and (not d.is_dir() or any(d.iterdir())):
         raise ReportError(f"report directory {d} exists and is not empty; refusing to overwrite it")
+    return d
+
+
+def failure_text(f: dict[str, Any]) -> str:
+    """A bag that could not be analysed, in one line: the error and the reason its trial recorded."""
+    text = str(f["error"])
+    if f.get("aborted"):
+        text += f" (its trial.yaml records the trial as aborted: {f['aborted']})"
+    return text
+
+
+def write_report(
+    report_dir: str | Path, result: dict[str, Any], kept: Sequence[tuple[Any, Any, Any]]
+) -> Path:
+    """Write ``report.md`` and its plots into ``report_dir`` (must be new or empty).
+
+    Every bag given is in it: the trials analysed, and each bag that could not be, with why.
+    """
+    d = check_report_dir(report_dir)
     d.mkdir(parents=True, exist_ok=True)
     bl = float(result["body_length_m"])
-    lines = ["# Trial analysis", "", f"{len(result['bags'])} trials. Body length {bl:.3f} m.", ""]
+    failed = result.get("failed", [])
+    lines = [
+        "# Trial analysis",
+        "",
+        f"{len(result['bags'])} trials analysed of {len(result['bags']) + len(failed)} bags"
+        + (f" ({len(failed)} not analysed, listed under \"Bags not analysed\")" if failed else "")
+        + f". Body length {bl:.3f} m.",
+        "",
+    ]
     pd = result["p_detrimental"]
     lines += [f"p_d (trials meeting a detrimental post): {'-' if pd is None else f'{pd:.3f}'}", ""]
     lines += [
@@ -276,9 +339,22 @@ def write_report(
             f"{r['displacement_per_cycle_bl']:.3f} | {r['speed_bl_per_s']:.4f} | {tf} | {counts} |"
         )
     lines.append("")
+    if failed:
+        lines += [
+            "## Bags not analysed",
+            "",
+            "| bag | why it could not be analysed | recorded `aborted:` reason |",
+            "|---|---|---|",
+        ]
+        for f in failed:
+            cells = [str(f["bag"]), str(f["error"]), str(f.get("aborted") or "-")]
+            lines.append("| " + " | ".join(c.replace("|", "\\|").replace("\n", " ") for c in cells) + " |")
+        lines.append("")
     for (data, res, arena), r in zip(kept, result["bags"], strict=True):
         name = _safe(data.bag.name)
         lines += [f"### {data.bag.name}", ""]
+        if r.get("arena_override"):
+            lines.append(f"- arena: {override_text(r['arena_override'])}")
         for w in r["warnings"]:
             lines.append(f"- warning: {w}")
         png = plot_trajectory(d / f"{name}_trajectory.png", data, res, arena, bl)

@@ -16,6 +16,8 @@ from typing import Any, Protocol
 import yaml
 
 from oal_description.arena import ArenaConfigError, load_arena
+from oal_description.params import ParameterError
+from oal_gait.gaits.schedule import PARAMETERS as GENERATOR_PARAMETERS
 from oal_gait.gaits.state_codec import IDLE, RAMP_OUT, RUNNING, GaitState, parse_fields
 from oal_tracking.trials.sidecar import read_sidecar, write_sidecar
 
@@ -74,7 +76,19 @@ def load_parameter_file(path: str | Path) -> dict[str, Any]:
     unknown = sorted(set(params) - set(SETTABLE) - {"start_on_launch"})
     if unknown:
         raise TrialError(f"{p}: unknown gait_generator parameters {unknown}; allowed: {list(SETTABLE)}")
-    return {k: v for k, v in params.items() if k in SETTABLE}
+    out = {k: v for k, v in params.items() if k in SETTABLE}
+    check_generator_parameters(out, f"{p}: ")
+    return out
+
+
+def check_generator_parameters(values: Mapping[str, Any], where: str = "") -> dict[str, Any]:
+    """The values by the gait generator's own table (types, ranges: ``cycles: 3.5`` is no integer),
+    before anything is sent, so that a refused trial leaves the generator as it was."""
+    try:
+        GENERATOR_PARAMETERS.refuse_unknown(values)
+        return {name: GENERATOR_PARAMETERS[name].check(v) for name, v in values.items()}
+    except ParameterError as exc:
+        raise TrialError(f"{where}gait_generator parameter {exc}") from None
 
 
 @dataclass(frozen=True)
@@ -120,8 +134,9 @@ class TrialPlan:
         return tuple(c for c in COMPONENTS if c not in self.allow_missing)
 
     def generator_parameters(self) -> dict[str, Any]:
-        """What is sent to set_parameters: the file's/given values, the gait and the cycle count."""
-        return {**self.parameters, "gait": self.gait, "cycles": self.cycles}
+        """What is sent to set_parameters: the file's/given values, the gait and the cycle count
+        (checked by the generator's table here; the node checks them again, all or none)."""
+        return check_generator_parameters({**self.parameters, "gait": self.gait, "cycles": self.cycles})
 
 
 def make_plan(
@@ -132,7 +147,8 @@ def make_plan(
     name = gait or params.get("gait")
     if not name:
         raise TrialError("no gait given: pass a gait name or a parameter file that sets `gait`")
-    params.pop("cycles", None)  # the plan's cycle count is what the trial runs
+    params.pop("cycles", None)  # the plan's cycle count is what the trial runs (checked an integer above)
+    params.update(check_generator_parameters(kw.pop("overrides", None) or {}))
     arena = kw.get("arena", "none")
     if arena and arena != "none":
         try:
@@ -323,10 +339,15 @@ def run_trial(plan: TrialPlan, stack: Stack, n: int, ask: Callable[[str], Any] =
             f"{name} is incomplete"
         )
         try:
-            stack.stop_gait()
-            # keep recording the ramp-out to the straight pose (a second interrupt cuts it short)
-            stack.wait(lambda: gs.state == IDLE, ramp + 2.0)
-            stack.wait(lambda: False, 0.3)
+            try:
+                stack.stop_gait()
+                # keep recording the ramp-out to the straight pose (a second interrupt cuts it short)
+                stack.wait(lambda: gs.state == IDLE, ramp + 2.0)
+                stack.wait(lambda: False, 0.3)
+            except TrialError as stop_exc:
+                # e.g. the generator stopped with its launch when the driver died: the trial's own
+                # reason stays the error; this is a note, not a second error
+                stack.log(f"trial {n}: the gait could not be stopped ({stop_exc}); the generator is gone too")
         finally:
             stack.stop_recorder(handle)
             mark_sidecar(plan.output_dir / name, complete=False, aborted=why)

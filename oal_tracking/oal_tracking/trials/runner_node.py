@@ -2,8 +2,8 @@
 
 It follows ``gait_state``, ``joint_states`` (the driver) and ``mocap/midline`` (the bridge, with
 the valid flag of every marker) for the liveness checks, calls the gait generator's
-``/gait_generator/set_parameters``
-(rcl_interfaces/SetParameters), ``/gait_generator/start`` and ``/gait_generator/stop``
+``/gait_generator/set_parameters_atomically`` (rcl_interfaces/SetParametersAtomically: all
+of a trial's values or none), ``/gait_generator/start`` and ``/gait_generator/stop``
 (std_srvs/Trigger), and runs one ``trial_recorder`` process per trial (the recorder
 node's own executable code, ``python -m oal_tracking.trials.recorder_node``), stopped with SIGINT.
 """
@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.srv import SetParameters
+from rcl_interfaces.srv import SetParametersAtomically
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
@@ -78,7 +78,9 @@ class RosStack(TypedNode):
         self.create_subscription(DiagnosticArray, "diagnostics", self._on_diagnostics, 50)
         self._start = self.create_client(Trigger, f"/{GAIT_NODE}/start")
         self._stop = self.create_client(Trigger, f"/{GAIT_NODE}/stop")
-        self._set = self.create_client(SetParameters, f"/{GAIT_NODE}/set_parameters")
+        # atomically: the generator takes every value of a trial or none (a refused period_s must not
+        # leave it switched to the trial's gait)
+        self._set = self.create_client(SetParametersAtomically, f"/{GAIT_NODE}/set_parameters_atomically")
         self._executor = SingleThreadedExecutor(context=context)
         self._executor.add_node(self)
         self._recorder_cmd = recorder_cmd or [sys.executable, "-m", "oal_tracking.trials.recorder_node"]
@@ -179,10 +181,13 @@ class RosStack(TypedNode):
 
     def set_gait_parameters(self, values: dict[str, Any]) -> None:
         params = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
-        res = self._call(self._set, SetParameters.Request(parameters=params), "set_parameters")
-        bad = [(p.name, r.reason) for p, r in zip(params, res.results, strict=True) if not r.successful]
-        if bad:
-            raise TrialError("gait_generator rejected " + "; ".join(f"{n}: {why}" for n, why in bad))
+        res = self._call(
+            self._set, SetParametersAtomically.Request(parameters=params), "set_parameters_atomically"
+        )
+        if not res.result.successful:
+            raise TrialError(
+                f"gait_generator rejected {sorted(values)} (none applied): {res.result.reason}"
+            )
 
     def start_gait(self) -> str:
         res = self._call(self._start, Trigger.Request(), "start")
