@@ -42,6 +42,12 @@ def share(env):
     return PackageIndex.from_env(env).share("oal_bringup") / "launch"
 
 
+def _own_args(cmd):
+    """A node's own arguments: those before --ros-args."""
+    args = list(cmd[1:])
+    return args[: args.index("--ros-args")] if "--ros-args" in args else args
+
+
 def _parse(add, argv):
     p = argparse.ArgumentParser()
     add(p)
@@ -57,11 +63,9 @@ def test_no_load_port_is_the_word_none_in_both_runners(share, env):
     assert res.returncode == 2 and "malformed launch argument 'load_port:='" in res.stderr
     nodes = {n.name: list(n.cmd) for n in load_launch(share / "sim.launch.xml",
                                                       parse_arguments([f"load_port:={NO_PORT}"]), env)}
-    bus_args = [a for a in nodes["mockbus"][1:] if a != "--ros-args"][:8]
+    bus_args, world = (_own_args(nodes[k]) for k in ("mockbus", "mock_world"))
     assert "--load-udp=none" in bus_args
     assert _parse(mockbus_arguments, bus_args).load_udp is None
-    world = nodes["mock_world"][1:]
-    world = world[: world.index("--ros-args")] if "--ros-args" in world else world
     assert "--bus-load-udp=none" in world and _parse(world_arguments, world).bus_load_udp is None
     # a port stays a port; anything else is refused by both
     assert _parse(mockbus_arguments, ["--load-udp=47012"]).load_udp == 47012
@@ -214,9 +218,11 @@ def test_sim_shutdown_the_driver_exits_0_and_a_port_lost_while_running_is_still_
     bus_rc, driver_rc = finish([bus, driver], handles)
     text = logs["ax12_driver"].read_text()
     assert (driver_rc, bus_rc) == (0, 0), text
-    assert "port lost" not in text and "torque off" in text.lower()
+    assert f"serial port '{tmp_path / 'tty_sigint'}' lost" not in text
+    assert "torque off on every servo (broadcast write)" in text  # the shutdown write reached the bus
     # the adapter pulled while the driver runs (the bus ends at once on SIGTERM): still exit 1
     bus, driver, logs, handles = pair("lost")
     os.killpg(bus.pid, signal.SIGTERM)
     driver_rc, bus_rc = finish([driver, bus], handles)
-    assert driver_rc == 1 and bus_rc == 0 and "port lost" in logs["ax12_driver"].read_text()
+    assert driver_rc == 1 and bus_rc == 0
+    assert f"serial port '{tmp_path / 'tty_lost'}' lost" in logs["ax12_driver"].read_text()

@@ -245,7 +245,8 @@ def test_rejected_gait_parameters_stop_before_recording(tmp_path):
         res = oal_trial("no_such_gait", "--output-dir", str(tmp_path / "bags"), "--repeats", "1", *BENCH)
     assert res.returncode == 1
     # one atomic set (all of the trial's values or none): the node's reason names the gait
-    assert "gait_generator rejected ['cycles', 'gait'] (none applied): unknown gait 'no_such_gait'" in res.stderr
+    why = "gait_generator rejected ['cycles', 'gait'] (none applied): unknown gait 'no_such_gait'"
+    assert why in res.stderr
     assert not (tmp_path / "bags").exists() or not any((tmp_path / "bags").iterdir())
 
 

@@ -333,9 +333,10 @@ def run_trial(plan: TrialPlan, stack: Stack, n: int, ask: Callable[[str], Any] =
     except BaseException as exc:
         if handle is None:  # the recorder did not start (it cleans up after itself): no gait started
             raise
-        why = str(exc) if isinstance(exc, TrialError) else f"interrupted ({type(exc).__name__}: {exc})"
+        first = next(iter(str(exc).splitlines()), "")  # the error itself is raised on: said once, whole
+        why = str(exc) if isinstance(exc, TrialError) else f"interrupted ({type(exc).__name__}: {first})"
         stack.log(
-            f"trial {n} interrupted ({type(exc).__name__}: {exc}): stopping the gait and the recorder; "
+            f"trial {n} interrupted ({type(exc).__name__}: {first}): stopping the gait and the recorder; "
             f"{name} is incomplete"
         )
         try:

@@ -1,0 +1,41 @@
+"""Bad names given to `oal demo` and `oal mock-world` (issue 23): one line naming what is allowed,
+no traceback, and no run folder left behind by a refused demo."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from oal_tracking.natnet.sim import free_udp_port
+
+OAL = [sys.executable, "-m", "oal_bringup.cli"]
+
+
+def _oal(*args: str, cwd) -> subprocess.CompletedProcess:
+    return subprocess.run([*OAL, *args], capture_output=True, text=True, timeout=120, cwd=cwd)
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "needle"),
+    [
+        ("--arena", "dense_post", "no arena 'dense_post'"),
+        ("--gait", "no_such_gait", "unknown gait 'no_such_gait'"),
+    ],
+)
+def test_demo_refuses_an_unknown_name_in_one_line_and_leaves_no_run_folder(tmp_path, option, value, needle):
+    res = _oal("demo", option, value, "--out", str(tmp_path / "out"), cwd=tmp_path)
+    assert res.returncode == 1
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"oal demo: failed: {option}: ") and needle in lines[0]
+    assert "known" in lines[0] and "Traceback" not in res.stderr + res.stdout
+    assert not (tmp_path / "out").exists()
+
+
+def test_mock_world_refuses_an_unknown_arena_in_one_line(tmp_path):
+    res = _oal("mock-world", "--state-udp", str(free_udp_port()), "--arena", "dense_post", cwd=tmp_path)
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("oal mock-world: error: --arena: no arena 'dense_post'")
+    assert "Traceback" not in res.stderr
