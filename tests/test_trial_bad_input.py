@@ -138,3 +138,4 @@ def test_a_trial_whose_driver_died_ends_with_that_reason_once(tmp_path):
     assert stack.stopped_recorder
     notes = [ln for ln in log if "could not be stopped" in ln]
     assert len(notes) == 1 and "the generator is gone too" in notes[0]
+    assert not any(why in ln for ln in log)  # the reason is the raised error's alone: said once

@@ -10,8 +10,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "launch", help="run a *.launch.xml file (what ros2 launch runs) under the supervisor",
         description="Run a ROS 2 XML launch file: every <node> of it as a supervised process (own log "
                     "file, SIGINT to stop), as `ros2 launch` would. Supports the subset of the format "
-                    "the project's files use (launch, arg, let, node (with on_exit), param, remap, include, group, "
-                    "if/unless; $(var), $(find-pkg-share), $(env)) and refuses anything else by name. "
+                    "the project's files use (launch, arg, let, node (with on_exit), param, remap, include, "
+                    "group, if/unless; $(var), $(find-pkg-share), $(env)) and refuses anything else by name. "
                     "A node with on_exit=\"shutdown\" (every node of the project's files) that exits "
                     "stops the others, as under ros2 launch; arguments follow ros2 launch's rule (an "
                     "empty name:= is refused: the files' 'no value' is a word, e.g. load_port:=none).",

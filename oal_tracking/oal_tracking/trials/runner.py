@@ -333,10 +333,11 @@ def run_trial(plan: TrialPlan, stack: Stack, n: int, ask: Callable[[str], Any] =
     except BaseException as exc:
         if handle is None:  # the recorder did not start (it cleans up after itself): no gait started
             raise
-        first = next(iter(str(exc).splitlines()), "")  # the error itself is raised on: said once, whole
+        first = next(iter(str(exc).splitlines()), "")
         why = str(exc) if isinstance(exc, TrialError) else f"interrupted ({type(exc).__name__}: {first})"
+        # the error is raised on and said (whole, once) by the caller: the log names only its kind
         stack.log(
-            f"trial {n} interrupted ({type(exc).__name__}: {first}): stopping the gait and the recorder; "
+            f"trial {n} interrupted ({type(exc).__name__}): stopping the gait and the recorder; "
             f"{name} is incomplete"
         )
         try:
