@@ -79,10 +79,9 @@ def test_arena_override_is_stated_and_compared_with_the_recorded_arena(bags, tmp
     }
     line = ("  arena: --arena far overrides the recorded arena test_arena, a different layout: "
             "0 contacts with far, 1 with the recorded test_arena")
-    text = oal_here(capsys, "analyze", str(bags / "a_ahead"), "--arena", str(far))
-    assert text.stdout.splitlines().count(line) == 1
     report = tmp_path / "report"
-    oal_here(capsys, "analyze", str(bags / "a_ahead"), "--arena", str(far), "--report", str(report))
+    text = oal_here(capsys, "analyze", str(bags / "a_ahead"), "--arena", str(far), "--report", str(report))
+    assert text.stdout.splitlines().count(line) == 1
     assert line.strip() in (report / "report.md").read_text()
     # the recorded layout under another name: stated, the same layout
     post_x = 0.1 + 0.2 * BL * 1.5 + THR

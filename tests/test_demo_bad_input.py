@@ -17,19 +17,19 @@ def _oal(*args: str, cwd) -> subprocess.CompletedProcess:
     return subprocess.run([*OAL, *args], capture_output=True, text=True, timeout=120, cwd=cwd)
 
 
-@pytest.mark.parametrize(
-    ("option", "value", "needle"),
-    [
-        ("--arena", "dense_post", "no arena 'dense_post'"),
-        ("--gait", "no_such_gait", "unknown gait 'no_such_gait'"),
-    ],
-)
-def test_demo_refuses_an_unknown_name_in_one_line_and_leaves_no_run_folder(tmp_path, option, value, needle):
-    res = _oal("demo", option, value, "--out", str(tmp_path / "out"), cwd=tmp_path)
+def test_demo_refuses_an_unknown_name_in_one_line_and_leaves_no_run_folder(tmp_path):
+    res = _oal("demo", "--arena", "dense_post", "--out", str(tmp_path / "out"), cwd=tmp_path)
     assert res.returncode == 1
     lines = res.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith(f"oal demo: failed: {option}: ") and needle in lines[0]
-    assert "known" in lines[0] and "Traceback" not in res.stderr + res.stdout
+    assert len(lines) == 1 and lines[0].startswith("oal demo: failed: --arena: no arena 'dense_post'")
+    assert "known arenas" in lines[0] and "Traceback" not in res.stderr + res.stdout
+    assert not (tmp_path / "out").exists()
+    from oal_bringup.demo import DemoConfig, DemoError, run_demo  # the same path, in this process
+
+    with pytest.raises(DemoError, match=r"^--gait: unknown gait 'no_such_gait' in .*; known gaits: "):
+        run_demo(DemoConfig(gait="no_such_gait", out_dir=tmp_path / "out"))
+    with pytest.raises(DemoError, match=r"cycles must be an integer >= 1, got 3.5"):
+        run_demo(DemoConfig(cycles=3.5, out_dir=tmp_path / "out"))  # type: ignore[arg-type]
     assert not (tmp_path / "out").exists()
 
 

@@ -12,20 +12,22 @@ NO_PORT = "none"
 
 
 def parse_optional_port(text: str) -> int | None:
-    """A UDP port 1..65535, or None for ``none`` (and for '', a launch file's empty default)."""
+    """A UDP port 0..65535 (0: any free one), or None for ``none`` (and for '', a launch file's
+    empty default)."""
     if text.strip().lower() in ("", NO_PORT):
         return None
     port = int(text)
-    if not 1 <= port <= 65535:
-        raise ValueError(f"port {port} is not in 1..65535")
+    if not 0 <= port <= 65535:
+        raise ValueError(f"port {port} is not in 0..65535")
     return port
 
 
-def _optional_port(text: str) -> int | None:
+def optional_port(text: str) -> int | None:
+    """:func:`parse_optional_port` as an argparse type (one line naming what is allowed)."""
     try:
         return parse_optional_port(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"need a port 1..65535 or {NO_PORT}, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"need a port 0..65535 or {NO_PORT}, got {text!r}") from None
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -105,7 +107,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--load-udp",
-        type=_optional_port,
+        type=optional_port,
         metavar="PORT",
         help="take the simulated world's torque per servo on this loopback UDP port (JSON "
         '{"torque_nm": {"<id>": N m}}), reported as present load up to the torque limit '

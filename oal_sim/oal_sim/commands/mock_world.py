@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from typing import TYPE_CHECKING
 
+from oal_driver.mock.options import optional_port
+
 if TYPE_CHECKING:
     from types import FrameType
 
@@ -16,16 +18,6 @@ DESCRIPTION = ("Follow the mock bus's servo positions (its --state-udp stream), 
 def _optional_int(text: str) -> int | None:
     """An integer, or '' for none (a launch file's empty argument)."""
     return None if text == "" else int(text)
-
-
-def _optional_port(text: str) -> int | None:
-    """A UDP port, or ``none`` ('' too) for no port: ``ros2 launch`` refuses an empty ``name:=``."""
-    from oal_driver.mock.options import NO_PORT, parse_optional_port
-
-    try:
-        return parse_optional_port(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"need a port 1..65535 or {NO_PORT}, got {text!r}") from None
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -97,7 +89,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--bus-load-udp",
-        type=_optional_port,
+        type=optional_port,
         default=None,
         metavar="PORT",
         help="send the simulated yaw joint torques to the mock bus's --load-udp PORT (present load "
