@@ -108,13 +108,33 @@ def _inside(inner, outer, tol: float = 1.0) -> bool:
 
 
 def _data_points_px(ax) -> np.ndarray:
-    """Every drawn data point of the axes in display pixels: line vertices and post circles' extents."""
+    """Every drawn data point of the axes in display pixels: line vertices and post circles' extents,
+    those the axes show (clipped ones are not drawn)."""
     pts = [ax.transData.transform(np.column_stack([ln.get_xdata(), ln.get_ydata()]))
            for ln in ax.lines if len(ln.get_xdata())]
     for patch in ax.patches:
         e = patch.get_window_extent()
         pts.append(np.array([[e.x0, e.y0], [e.x1, e.y1], [e.x0, e.y1], [e.x1, e.y0]]))
-    return np.concatenate(pts)
+    pts = np.concatenate(pts)
+    box = ax.get_window_extent()
+    shown = (pts[:, 0] >= box.x0) & (pts[:, 0] <= box.x1) & (pts[:, 1] >= box.y0) & (pts[:, 1] <= box.y1)
+    return pts[shown]
+
+
+def check_trajectory_figure(fig, min_points: int = 100):
+    """No shown data point under the legend, the legend beside the axes, legend and title inside the
+    figure; returns the axes."""
+    fig.canvas.draw()
+    ax = fig.axes[0]
+    legend = ax.get_legend().get_window_extent()
+    pts = _data_points_px(ax)
+    assert pts.shape[0] > min_points
+    inside = ((pts[:, 0] > legend.x0) & (pts[:, 0] < legend.x1)
+              & (pts[:, 1] > legend.y0) & (pts[:, 1] < legend.y1))
+    assert not inside.any(), f"{inside.sum()} data points under the legend"
+    assert not _overlap(legend, ax.get_window_extent())  # beside the axes, not on them
+    assert _inside(legend, fig.bbox) and _inside(ax.title.get_window_extent(), fig.bbox)
+    return ax
 
 
 def test_plots_legends_cover_no_data_and_titles_fit(bags, tmp_path):
@@ -130,16 +150,7 @@ def test_plots_legends_cover_no_data_and_titles_fit(bags, tmp_path):
     arena = trial_arena(data, None, robot)
     _, res = analyze_trial(data, robot, arena)
     fig = trajectory_figure(data, res, arena, robot.body_length_m)
-    fig.canvas.draw()
-    ax = fig.axes[0]
-    legend = ax.get_legend().get_window_extent()
-    pts = _data_points_px(ax)
-    assert pts.shape[0] > 100
-    inside = ((pts[:, 0] > legend.x0) & (pts[:, 0] < legend.x1)
-              & (pts[:, 1] > legend.y0) & (pts[:, 1] < legend.y1))
-    assert not inside.any(), f"{inside.sum()} data points under the legend"
-    assert not _overlap(legend, ax.get_window_extent())  # beside the axes, not on them
-    assert _inside(legend, fig.bbox) and _inside(ax.title.get_window_extent(), fig.bbox)
+    ax = check_trajectory_figure(fig)
     assert long.name in ax.title.get_text()
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
     assert "forward axis (0.2 BL from the start)" in labels and "detrimental post" in labels

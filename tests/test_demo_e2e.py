@@ -203,3 +203,21 @@ def test_joint_states_effort_is_the_simulated_joint_torque(which, request):
     assert np.mean(match) > 0.95, (
         f"{np.mean(match):.2f} of the effort samples match a recent simulated torque"
     )
+
+
+def test_the_demo_trajectory_among_posts_keeps_its_legend_off_the_data(demo_posts):
+    # the picture check of issue 23 on a real trial among many posts (bounding boxes, not pixels)
+    from test_analysis_report import check_trajectory_figure
+
+    from oal_description.robot import load_robot
+    from oal_tracking.trials.analysis import analyze_trial, load_trial, trial_arena
+    from oal_tracking.trials.plots import _pyplot, trajectory_figure
+
+    robot = load_robot()
+    data = load_trial(Path(demo_posts["bag"]), robot)
+    arena = trial_arena(data, None, robot)
+    _, res = analyze_trial(data, robot, arena)
+    fig = trajectory_figure(data, res, arena, robot.body_length_m)
+    ax = check_trajectory_figure(fig, min_points=1000)
+    assert len(ax.patches) > 10  # the posts are drawn
+    _pyplot().close(fig)
