@@ -440,7 +440,7 @@ class MockBusServer:
                 self.vanish_after_s is not None and now - start >= self.vanish_after_s
             ):
                 self.vanish()
-            due = [t for t, _ in self._pending] + [next_state] + ([now + 0.05] if self._stop_at else [])
+            due = [t for t, _ in self._pending] + [next_state]  # (the linger is checked every 10 ms too)
             if self.wire_time and self._bus_free > now:
                 due.append(self._bus_free)
             timeout = max(0.0, min(due) - now)
