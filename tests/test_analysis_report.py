@@ -57,6 +57,7 @@ def test_a_folder_of_bags_is_its_bags_and_the_report_folder_is_checked_first(bag
     out = json.loads(res.stdout)
     assert [Path(b["bag"]).name for b in out["bags"]] == ["a_ahead", "b_ahead"]
     assert [Path(f["bag"]).name for f in out["failed"]] == ["c_aborted"]
+    assert all("arena_override" not in b for b in out["bags"])  # no --arena: nothing overridden
     busy = tmp_path / "busy"
     busy.mkdir()
     (busy / "old.md").write_text("an earlier report")
@@ -91,9 +92,6 @@ def test_arena_override_is_stated_and_compared_with_the_recorded_arena(bags, tmp
     res = oal_here(capsys, "analyze", str(bags / "a_ahead"), "--arena", str(same), "--json")
     row = json.loads(res.stdout)
     assert row["bags"][0]["arena_override"]["same_layout"] is True
-    # no --arena: nothing overridden
-    row = json.loads(oal_here(capsys, "analyze", str(bags / "a_ahead"), "--json").stdout)["bags"][0]
-    assert "arena_override" not in row
 
 
 # ------------------------------------------------------------------------------------ pictures

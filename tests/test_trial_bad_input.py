@@ -3,10 +3,6 @@ generator as it was, and a trial whose node died ends with its own reason, not a
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-
 import pytest
 import yaml
 
@@ -42,15 +38,15 @@ def test_integers_are_checked_as_integers_and_values_by_the_generators_table(tmp
         make_plan(tmp_path, gait="sparse_ellipse", cycles=3.5)
 
 
-def test_oal_trial_refuses_a_bad_period_before_contacting_anything(tmp_path):
+def test_oal_trial_refuses_a_bad_period_before_contacting_anything(tmp_path, capsys):
     # no gait generator runs: the refusal comes before any ROS call (else: "no gait_state ...")
-    res = subprocess.run(
-        [sys.executable, "-m", "oal_bringup.cli", "trial", "sparse_ellipse", "--period", "-1",
-         "--output-dir", str(tmp_path / "bags")],
-        capture_output=True, text=True, timeout=60, env=dict(os.environ),
-    )
-    assert res.returncode == 1
-    assert res.stderr.strip().splitlines() == [
+    from oal_bringup.cli import main
+
+    capsys.readouterr()
+    code = main(["trial", "sparse_ellipse", "--period", "-1", "--output-dir", str(tmp_path / "bags")])
+    err = capsys.readouterr().err
+    assert code == 1
+    assert err.strip().splitlines() == [
         "oal trial: error: gait_generator parameter period_s: need period_s > 0, got -1.0"
     ]
     assert not (tmp_path / "bags").exists()
