@@ -125,7 +125,8 @@ def test_fixed_components_take_the_reaction(fixed, ground):
 def test_non_convergence_is_reported_not_nan():
     c = ch.Chain.equal(4)
     g = CoulombFriction(1.0, 5.0, eps=1e-9)
-    r, rdot = RNG.uniform(-1, 1, (20, 3)), RNG.normal(size=(20, 3))
+    rng = np.random.default_rng(2)  # its own generator: the draw must not depend on test order (xdist)
+    r, rdot = rng.uniform(-1, 1, (200, 3)), rng.normal(size=(200, 3))
     with pytest.raises(bal.BalanceError, match="did not converge"):
         bal.solve_body_velocity(c, g, r, rdot, "head", max_iter=1)
     sol = bal.solve_body_velocity(c, g, r, rdot, "head", max_iter=1, strict=False)
