@@ -249,76 +249,76 @@
     <child link="link_1" />
     <origin xyz="-0.03 0 0" rpy="0 0 0" />
     <axis xyz="0 0 1" />
-    <limit lower="-1.5708" upper="1.5708" effort="1.5" velocity="6.178" />
+    <limit lower="-1.56618988595" upper="1.56618988595" effort="1.5" velocity="6.178" />
   </joint>
   <joint name="joint_2" type="revolute">
     <parent link="link_1" />
     <child link="link_2" />
     <origin xyz="-0.06 0 0" rpy="0 0 0" />
     <axis xyz="0 1 0" />
-    <limit lower="-1.5708" upper="1.5708" effort="1.5" velocity="6.178" />
+    <limit lower="-1.56618988595" upper="1.56618988595" effort="1.5" velocity="6.178" />
   </joint>
   <joint name="joint_3" type="revolute">
     <parent link="link_2" />
     <child link="link_3" />
     <origin xyz="-0.06 0 0" rpy="0 0 0" />
     <axis xyz="0 0 1" />
-    <limit lower="-1.5708" upper="1.5708" effort="1.5" velocity="6.178" />
+    <limit lower="-1.56618988595" upper="1.56618988595" effort="1.5" velocity="6.178" />
   </joint>
   <joint name="joint_4" type="revolute">
     <parent link="link_3" />
     <child link="link_4" />
     <origin xyz="-0.06 0 0" rpy="0 0 0" />
     <axis xyz="0 1 0" />
-    <limit lower="-1.5708" upper="1.5708" effort="1.5" velocity="6.178" />
+    <limit lower="-1.56618988595" upper="1.56618988595" effort="1.5" velocity="6.178" />
   </joint>
   <joint name="joint_5" type="revolute">
     <parent link="link_4" />
     <child link="link_5" />
     <origin xyz="-0.06 0 0" rpy="0 0 0" />
     <axis xyz="0 0 1" />
-    <limit lower="-1.5708" upper="1.5708" effort="1.5" velocity="6.178" />
+    <limit lower="-1.56618988595" upper="1.56618988595" effort="1.5" velocity="6.178" />
   </joint>
   <joint name="joint_6" type="revolute">
     <parent link="link_5" />
     <child link="link_6" />
     <origin xyz="-0.06 0 0" rpy="0 0 0" />
     <axis xyz="0 1 0" />
-    <limit lower="-1.5708" upper="1.5708" effort="1.5" velocity="6.178" />
+    <limit lower="-1.56618988595" upper="1.56618988595" effort="1.5" velocity="6.178" />
   </joint>
   <joint name="joint_7" type="revolute">
     <parent link="link_6" />
     <child link="link_7" />
     <origin xyz="-0.06 0 0" rpy="0 0 0" />
     <axis xyz="0 0 1" />
-    <limit lower="-1.5708" upper="1.5708" effort="1.5" velocity="6.178" />
+    <limit lower="-1.56618988595" upper="1.56618988595" effort="1.5" velocity="6.178" />
   </joint>
   <joint name="joint_8" type="revolute">
     <parent link="link_7" />
     <child link="link_8" />
     <origin xyz="-0.06 0 0" rpy="0 0 0" />
     <axis xyz="0 1 0" />
-    <limit lower="-1.5708" upper="1.5708" effort="1.5" velocity="6.178" />
+    <limit lower="-1.56618988595" upper="1.56618988595" effort="1.5" velocity="6.178" />
   </joint>
   <joint name="joint_9" type="revolute">
     <parent link="link_8" />
     <child link="link_9" />
     <origin xyz="-0.06 0 0" rpy="0 0 0" />
     <axis xyz="0 0 1" />
-    <limit lower="-1.5708" upper="1.5708" effort="1.5" velocity="6.178" />
+    <limit lower="-1.56618988595" upper="1.56618988595" effort="1.5" velocity="6.178" />
   </joint>
   <joint name="joint_10" type="revolute">
     <parent link="link_9" />
     <child link="link_10" />
     <origin xyz="-0.06 0 0" rpy="0 0 0" />
     <axis xyz="0 1 0" />
-    <limit lower="-1.5708" upper="1.5708" effort="1.5" velocity="6.178" />
+    <limit lower="-1.56618988595" upper="1.56618988595" effort="1.5" velocity="6.178" />
   </joint>
   <joint name="joint_11" type="revolute">
     <parent link="link_10" />
     <child link="link_11" />
     <origin xyz="-0.06 0 0" rpy="0 0 0" />
     <axis xyz="0 0 1" />
-    <limit lower="-1.5708" upper="1.5708" effort="1.5" velocity="6.178" />
+    <limit lower="-1.56618988595" upper="1.56618988595" effort="1.5" velocity="6.178" />
   </joint>
 </robot>

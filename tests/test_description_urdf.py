@@ -15,6 +15,8 @@ from oal_description.chain import Chain, link_poses, link_segments
 from oal_description.configdir import config_dir
 from oal_description.robot import RobotConfigError, load_robot, parse_robot
 from oal_description.urdf import robot_urdf
+from oal_driver.bus import ServoJoint, enforced_limits_rad
+from support.ax12 import TICKS_PER_RAD
 
 ROOT = Path(__file__).resolve().parents[1]
 COMMITTED = ROOT / "config" / "robot.urdf"
@@ -28,19 +30,19 @@ def robot():
 @pytest.fixture(scope="module")
 def model(robot, tmp_path_factory):
     path = tmp_path_factory.mktemp("urdf") / "robot.urdf"
-    path.write_text(robot_urdf(robot))
+    path.write_text(robot_urdf(robot, enforced_limits_rad(robot)))
     return yourdfpy.URDF.load(str(path), load_meshes=False)
 
 
 def test_committed_urdf_is_the_generated_one(robot):
-    assert COMMITTED.read_text() == robot_urdf(robot), \
+    assert COMMITTED.read_text() == robot_urdf(robot, enforced_limits_rad(robot)), \
         "config/robot.urdf is stale: run `oal robot urdf -o config/robot.urdf`"
 
 
 def test_oal_robot_urdf_writes_the_generated_file(robot, tmp_path):
     out = tmp_path / "r.urdf"
     assert oal_main(["robot", "urdf", "-o", str(out)]) == 0
-    assert out.read_text() == robot_urdf(robot)
+    assert out.read_text() == robot_urdf(robot, enforced_limits_rad(robot))
 
 
 def test_parses_with_the_joints_of_joint_states(robot, model):
@@ -51,7 +53,13 @@ def test_parses_with_the_joints_of_joint_states(robot, model):
         uj = model.joint_map[j.name]
         assert uj.type == "revolute"
         np.testing.assert_array_equal(uj.axis, [0, 0, 1] if j.axis == "yaw" else [0, 1, 0])
-        assert (uj.limit.lower, uj.limit.upper) == (-j.limit_rad, j.limit_rad)
+        # the range the driver holds the servo in: its angle limit registers (6, 8), as it writes them,
+        # turned into angles with the e-manual's 1023 ticks over 300 degrees (not the driver's units)
+        spec = ServoJoint(j.name, j.servo_id, j.axis, j.direction, j.offset_ticks, j.limit_rad)
+        cw, ccw = spec.angle_limit_ticks()
+        ends = sorted(j.direction * (t - 512 - j.offset_ticks) / TICKS_PER_RAD for t in (cw, ccw))
+        assert (uj.limit.lower, uj.limit.upper) == pytest.approx(ends, abs=1e-10)  # the URDF has 12 digits
+        assert -j.limit_rad <= uj.limit.lower < uj.limit.upper <= j.limit_rad
         assert uj.limit.effort == robot.actuator.stall_torque_nm
         assert uj.limit.velocity == robot.actuator.no_load_speed_rad_s
 
@@ -131,4 +139,19 @@ def test_colcon_installs_the_urdf(robot):
         find_workspace() / "install" / "oal_description" / "share" / "oal_description" / "urdf" / "robot.urdf"
     )
     assert installed.is_file(), f"{installed} missing: build the workspace (make ws)"
-    assert installed.read_text() == robot_urdf(robot)
+    assert installed.read_text() == robot_urdf(robot, enforced_limits_rad(robot))
+
+
+def test_urdf_limits_are_the_ticks_the_driver_writes(robot, model):
+    """+-1.5708 rad in robot.yaml: the driver writes angle limits 206..818 (rounded inward), +-1.566 rad."""
+    j = robot.joints[0]
+    assert (j.limit_rad, j.direction, j.offset_ticks) == (1.5708, 1, 0)
+    spec = ServoJoint(j.name, j.servo_id, j.axis, j.direction, j.offset_ticks, j.limit_rad)
+    assert spec.angle_limit_ticks() == (206, 818)
+    uj = model.joint_map[j.name]
+    assert uj.limit.upper == pytest.approx(306 / TICKS_PER_RAD, abs=1e-10)
+    assert uj.limit.lower == pytest.approx(-306 / TICKS_PER_RAD, abs=1e-10)
+    # every goal the driver can send stays inside the URDF's range
+    for angle in (-3.0, -1.5708, 1.5708, 3.0):
+        ticks, _ = spec.goal_ticks(angle)
+        assert uj.limit.lower - 1e-10 <= (ticks - 512) / TICKS_PER_RAD <= uj.limit.upper + 1e-10

@@ -6,7 +6,9 @@ as the planar chain model (chain.py). The root frame is the chain's "head" frame
 (the midpoint of the head link, head tip to joint_1); ``link_k`` (k >= 1) has its
 origin on the axis of ``joint_k``. Yaw joints turn about +z (REP 103: positive =
 counter-clockwise seen from above), pitch joints about +y (positive lifts the
-tail side). Limits: +-limit_rad, effort = stall torque, velocity = no-load speed.
+tail side). Limits: the joint range the driver really enforces, given by the caller (the
+servo's angle-limit ticks as angles, `oal_driver.bus.enforced_limits_rad`: +-limit_rad rounded
+inward to whole ticks), effort = stall torque, velocity = no-load speed.
 Mass model: the modules' total mass spread along the midline in proportion to
 length, each link a uniform solid box (its length x width_m x width_m).
 """
@@ -14,6 +16,7 @@ length, each link a uniform solid box (its length x width_m x width_m).
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 from oal_description.robot import Robot
@@ -75,8 +78,11 @@ def _link(parent: ET.Element, box: LinkBox, width: float) -> None:
             ET.SubElement(el, "material", name="servo")
 
 
-def robot_urdf(robot: Robot) -> str:
-    """The URDF (XML text) of a robot description."""
+def robot_urdf(robot: Robot, limits: Mapping[str, tuple[float, float]]) -> str:
+    """The URDF (XML text) of a robot description; ``limits``: each joint's (lower, upper) angle, rad."""
+    missing = [j.name for j in robot.joints if j.name not in limits]
+    if missing:
+        raise ValueError(f"no joint limits for {missing}")
     root = ET.Element("robot", name=robot.name)
     root.append(
         ET.Comment(
@@ -100,8 +106,8 @@ def robot_urdf(robot: Robot) -> str:
         ET.SubElement(
             joint,
             "limit",
-            lower=_num(-j.limit_rad),
-            upper=_num(j.limit_rad),
+            lower=_num(limits[j.name][0]),
+            upper=_num(limits[j.name][1]),
             effort=_num(act.stall_torque_nm),
             velocity=_num(act.no_load_speed_rad_s),
         )

@@ -16,13 +16,12 @@ within ~1.2 ms (16 bytes + 1 ms), so :class:`Ax12Bus` sets it to
 from __future__ import annotations
 
 import contextlib
-import math
 import os
 import termios
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import serial
 
@@ -30,11 +29,15 @@ from oal_driver.protocol import control_table as ct
 from oal_driver.protocol import packet as p1
 from oal_driver.protocol.units import (
     TICKS_MAX,
+    angle_limit_ticks,
+    angle_limits_rad,
     moving_speed_units,
     rad_to_ticks,
-    rad_to_ticks_exact,
     straight_ticks,
 )
+
+if TYPE_CHECKING:
+    from oal_description.robot import Robot
 
 COMM_SUCCESS = 0
 COMM_NAMES = {0: "success", -1000: "port busy", -1001: "tx failed", -1002: "rx failed",
@@ -99,12 +102,14 @@ class ServoJoint:
         return straight_ticks(self.offset_ticks)
 
     def angle_limit_ticks(self) -> tuple[int, int]:
-        """(CW, CCW) angle limit registers (6, 8) matching +-limit_rad."""
-        a = rad_to_ticks_exact(-self.limit_rad, self.direction, self.offset_ticks)
-        b = rad_to_ticks_exact(self.limit_rad, self.direction, self.offset_ticks)
-        lo, hi = sorted((a, b))
-        # round inward so the servo's own limit never lets it past the software limit
-        return max(0, math.ceil(lo - 1e-9)), min(TICKS_MAX, math.floor(hi + 1e-9))
+        """(CW, CCW) angle limit registers (6, 8) matching +-limit_rad (rounded inward: units.py)."""
+        return angle_limit_ticks(self.limit_rad, self.direction, self.offset_ticks)
+
+
+def enforced_limits_rad(robot: Robot) -> dict[str, tuple[float, float]]:
+    """Each joint's (lower, upper) angle (rad) as the driver holds it (its angle limit registers), by name:
+    what the URDF states (`oal robot urdf`)."""
+    return {j.name: angle_limits_rad(j.limit_rad, j.direction, j.offset_ticks) for j in robot.joints}
 
 
 @dataclass

@@ -1,4 +1,8 @@
-"""`oal robot`: print the robot description every package reads; `oal robot urdf`: its URDF."""
+"""`oal robot`: print the robot description every package reads; `oal robot urdf`: its URDF.
+
+Here, at the top, because the URDF's joint limits are the driver's (its angle-limit ticks), and the
+description package imports nothing of the driver.
+"""
 
 from __future__ import annotations
 
@@ -31,9 +35,11 @@ def run_urdf(args: argparse.Namespace) -> int:
 
     from oal_description.robot import RobotConfigError, load_robot
     from oal_description.urdf import robot_urdf
+    from oal_driver.bus import enforced_limits_rad
 
     try:
-        text = robot_urdf(load_robot(args.urdf_file or args.file))
+        robot = load_robot(args.urdf_file or args.file)
+        text = robot_urdf(robot, enforced_limits_rad(robot))
     except RobotConfigError as exc:
         print(f"oal robot urdf: {exc}", file=sys.stderr)
         return 2

@@ -50,6 +50,25 @@ def rad_to_ticks(angle_rad: float, direction: int = 1, offset_ticks: int = 0) ->
     return min(TICKS_MAX, max(0, ticks))
 
 
+def angle_limit_ticks(limit_rad: float, direction: int = 1, offset_ticks: int = 0) -> tuple[int, int]:
+    """(CW, CCW) angle limit registers (6, 8) for a symmetric software limit +-limit_rad.
+
+    Rounded inward, so the servo's own limit never lets a joint past the software limit: the
+    one source of the joint range the driver enforces (its goals and registers) and the URDF states.
+    """
+    a = rad_to_ticks_exact(-limit_rad, direction, offset_ticks)
+    b = rad_to_ticks_exact(limit_rad, direction, offset_ticks)
+    lo, hi = sorted((a, b))
+    return max(0, math.ceil(lo - 1e-9)), min(TICKS_MAX, math.floor(hi + 1e-9))
+
+
+def angle_limits_rad(limit_rad: float, direction: int = 1, offset_ticks: int = 0) -> tuple[float, float]:
+    """(lower, upper) joint angle (rad) the servo is held within: its angle limit registers as angles."""
+    ticks = angle_limit_ticks(limit_rad, direction, offset_ticks)
+    a, b = (ticks_to_rad(t, direction, offset_ticks) for t in ticks)
+    return min(a, b), max(a, b)
+
+
 def straight_ticks(offset_ticks: int = 0) -> int:
     """Goal of a joint held straight (angle 0): 512 + offset."""
     return min(TICKS_MAX, max(0, TICKS_CENTRE + offset_ticks))
