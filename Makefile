@@ -31,9 +31,13 @@ ws: $(STAMPS)/ws
 
 # colcon builds the ament_python packages into ros2_ws/install; their console
 # scripts land in install/<pkg>/lib/<pkg>/, which is what `ros2 run` executes.
-$(STAMPS)/ws: $(STAMPS)/venv $(PKG_SRC)
+# --symlink-install: the installed nodes run the source tree's code and read its config/ (robot.yaml,
+# gaits, arenas, params are symlinks into config/), so the venv tools and the nodes share one robot
+# description; a tree built before as plain copies is switched over (colcon undoes the copy install).
+# The Makefile is a prerequisite so that a changed build recipe rebuilds.
+$(STAMPS)/ws: $(STAMPS)/venv $(PKG_SRC) Makefile
 	@mkdir -p ros2_ws/log
-	cd ros2_ws && flock ../$(STAMPS)/ws.lock $(BIN)/colcon --log-base log build --base-paths src > log/colcon-build.txt 2>&1 \
+	cd ros2_ws && flock ../$(STAMPS)/ws.lock $(BIN)/colcon --log-base log build --symlink-install --base-paths src > log/colcon-build.txt 2>&1 \
 	  || { tail -n 40 log/colcon-build.txt; exit 1; }
 	@tail -n 1 ros2_ws/log/colcon-build.txt
 	@test -x ros2_ws/install/oal_bringup/lib/oal_bringup/oal
