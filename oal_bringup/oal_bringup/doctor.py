@@ -26,6 +26,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 import oal_driver.protocol.control_table as ct
@@ -34,6 +35,7 @@ from oal_driver.bus import Ax12Bus, BusError, ServoJoint
 from oal_driver.protocol.units import ticks_to_rad
 from oal_tracking.bridge import BridgeConfig, MidlineExtractor
 from oal_tracking.natnet.client import ClientConfig, NatNetClient, NatNetClientError
+from oal_tracking.post_check import DEFAULT_TOLERANCE_M, PostMatch, PostOffset, post_candidates
 
 OK, WARN, FAIL, SKIP = "ok", "warn", "fail", "skip"
 DRIVER_NODE = "ax12_driver"
@@ -97,6 +99,16 @@ class MotiveSpec:
 
 
 @dataclass(frozen=True)
+class PostSpec:
+    """The arena whose posts Motive should see (a marker on top of each post), and how close."""
+
+    arena: str
+    centers: tuple[tuple[float, float], ...]  # world frame, m
+    tolerance_m: float = DEFAULT_TOLERANCE_M
+    up_axis: str = "y"
+
+
+@dataclass(frozen=True)
 class DoctorConfig:
     port: str
     baud: int
@@ -107,6 +119,7 @@ class DoctorConfig:
     min_free_mb: float = 1024.0
     sysfs: Path = Path("/sys")
     skip: frozenset[str] = frozenset()
+    posts: PostSpec | None = None  # check the post markers against this arena (oal doctor --arena)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -448,15 +461,7 @@ def check_motive(spec: MotiveSpec) -> list[Finding]:
 
     where = f"{spec.server_address}:{spec.command_port}"
     mode = f"multicast {spec.multicast_group}:{spec.data_port}" if spec.multicast else "unicast"
-    ccfg = ClientConfig(
-        server_address=spec.server_address,
-        command_port=spec.command_port,
-        data_port=spec.data_port,
-        multicast=spec.multicast,
-        multicast_group=spec.multicast_group,
-        local_address=spec.local_address,
-        stale_s=0.5,
-    )
+    ccfg = _client_config(spec)
     n = len(spec.marker_s_m)
     extractor = MidlineExtractor(
         BridgeConfig(marker_s_m=spec.marker_s_m, marker_set=spec.marker_set, expected_marker_count=n)
@@ -607,6 +612,60 @@ def check_motive(spec: MotiveSpec) -> list[Finding]:
     return out
 
 
+def _client_config(spec: MotiveSpec) -> ClientConfig:
+    return ClientConfig(
+        server_address=spec.server_address,
+        command_port=spec.command_port,
+        data_port=spec.data_port,
+        multicast=spec.multicast,
+        multicast_group=spec.multicast_group,
+        local_address=spec.local_address,
+        stale_s=0.5,
+    )
+
+
+def check_posts(spec: MotiveSpec, posts: PostSpec) -> Finding:
+    """A short NatNet session: every arena post has a marker (unlabeled, or a rigid body) near its centre."""
+    name = f"posts of {posts.arena}"
+    match = PostMatch(np.asarray(posts.centers, dtype=float), posts.tolerance_m)
+    try:
+        client = NatNetClient(_client_config(spec))
+        client.start()
+    except NatNetClientError as exc:
+        return Finding(name, FAIL, str(exc), "fix the Motive finding first")
+    try:
+        deadline = time.monotonic() + spec.listen_s
+        while time.monotonic() < deadline:
+            for rf in client.poll(0.05):
+                match.add(post_candidates(rf.frame, posts.up_axis))
+    finally:
+        client.close()
+    if match.frames == 0:
+        return Finding(name, FAIL, f"no frames from Motive in {spec.listen_s:g} s",
+                       "fix the Motive finding first")
+    rows = match.summary()
+    bad = [r for r in rows if r.within_fraction < 0.5]
+    tol = f"{posts.tolerance_m * 1000:.0f} mm"
+    details = {"frames": match.frames, "tolerance_m": posts.tolerance_m, "posts": [asdict(r) for r in rows]}
+    if not bad:
+        worst = max((r.offset_m or 0.0) for r in rows) if rows else 0.0
+        return Finding(name, OK, f"all {len(rows)} posts within {tol} of `oal arena show {posts.arena}` "
+                       f"(largest offset {worst * 1000:.1f} mm, {match.frames} frames)", details=details)
+
+    def say(r: PostOffset) -> str:
+        if r.offset_m is None or r.dx_m is None or r.dy_m is None:
+            return f"post {r.id} not seen"
+        return f"post {r.id} off by {r.offset_m * 1000:.0f} mm (dx {r.dx_m:+.3f}, dy {r.dy_m:+.3f} m)"
+
+    shown = "; ".join(say(r) for r in bad[:8]) + (f"; and {len(bad) - 8} more" if len(bad) > 8 else "")
+    return Finding(
+        name, FAIL, f"{len(bad)} of {len(rows)} posts not within {tol}: {shown}",
+        f"move each post to the centre `oal arena show {posts.arena}` prints (or its 1:1 template: "
+        "--svg/--pdf), with one marker on top of it; the robot's start pose is the arena's origin",
+        details,
+    )
+
+
 # ---------------------------------------------------------------------------------------------
 # disk and ROS environment
 def check_disk(bag_dir: Path, min_free_mb: float) -> Finding:
@@ -710,6 +769,9 @@ def run_doctor(
             f"Motive at {cfg.motive.server_address}:{cfg.motive.command_port} ({cfg.motive.listen_s:g} s)"
         )
         out += check_motive(cfg.motive)
+        if cfg.posts is not None:
+            progress(f"the posts of {cfg.posts.arena}")
+            out.append(check_posts(cfg.motive, cfg.posts))
     if "disk" not in cfg.skip:
         out.append(check_disk(cfg.bag_dir, cfg.min_free_mb))
     if "ros" not in cfg.skip:

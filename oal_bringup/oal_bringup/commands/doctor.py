@@ -5,6 +5,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from oal_bringup.doctor import PostSpec
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -48,6 +52,13 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "--listen", type=float, default=2.0, metavar="S", help="NatNet session length (default 2 s)"
     )
     p.add_argument("--bag-dir", default=".", metavar="DIR", help="where bags will be recorded (disk check)")
+    p.add_argument("--arena", metavar="NAME",
+                   help="also check that Motive sees a marker on every post of this arena where "
+                   "`oal arena show NAME` puts it (unlabeled markers or rigid bodies)")
+    p.add_argument("--arena-seed", type=int, default=None, metavar="K", help="seed of a random --arena")
+    p.add_argument("--post-tolerance", type=float, default=0.01, metavar="M",
+                   help="how far a post's marker may be from its centre, m (default 0.01)")
+    p.add_argument("--up-axis", choices=("y", "z"), default="y", help="Motive's up axis (default y)")
     p.add_argument(
         "--min-free-mb",
         type=float,
@@ -80,6 +91,7 @@ def run(args: argparse.Namespace) -> int:
         load_driver_parameters,
         run_doctor,
     )
+    from oal_description.arena import ArenaConfigError
     from oal_description.configdir import ConfigNotFoundError, config_path
     from oal_description.robot import RobotConfigError, load_robot
 
@@ -117,9 +129,10 @@ def run(args: argparse.Namespace) -> int:
             min_free_mb=args.min_free_mb,
             sysfs=Path(args.sysfs),
             skip=frozenset(args.skip),
+            posts=_post_spec(args),
         )
         findings = run_doctor(cfg, progress=progress)
-    except (DoctorError, RobotConfigError) as exc:
+    except (DoctorError, RobotConfigError, ArenaConfigError) as exc:
         print(f"oal doctor: error: {exc}", file=sys.stderr)
         return 2
     if args.json:
@@ -134,3 +147,19 @@ def run(args: argparse.Namespace) -> int:
             f"{len(findings)} checks, {n_fail} failed" if n_fail else f"{len(findings)} checks, none failed"
         )
     return 1 if failed(findings) else 0
+
+
+def _post_spec(args: argparse.Namespace) -> PostSpec | None:
+    """The posts to look for (--arena), None without; a bad arena or tolerance is refused in one line."""
+    import math
+
+    from oal_bringup.doctor import DoctorError, PostSpec
+    from oal_description.arena import load_arena
+
+    if not args.arena:
+        return None
+    if not (math.isfinite(args.post_tolerance) and args.post_tolerance > 0):
+        raise DoctorError(f"--post-tolerance: need a length > 0 m, got {args.post_tolerance}")
+    arena = load_arena(args.arena, seed=args.arena_seed)
+    return PostSpec(arena.name, tuple((float(x), float(y)) for x, y in arena.posts), args.post_tolerance,
+                    args.up_axis)

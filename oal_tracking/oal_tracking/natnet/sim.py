@@ -169,6 +169,8 @@ class ServerConfig:
     marker_set: str = "snake"
     model_id: int = 1
     labels: str = "markerset"  # or "unlabeled"
+    # static unlabeled markers besides the robot's (ROS world, m): e.g. one on top of each post
+    extra_markers: tuple[tuple[float, float, float], ...] = ()
     clock_frequency: int = 10_000_000
     exposure_latency_s: float = 0.004  # mid-exposure -> transmit
     start_frame_number: int = 1000
@@ -488,6 +490,8 @@ class NatNetServer:
                 np.full(len(perm), nn.MARKER_UNLABELED | nn.MARKER_PC_SOLVED, np.int16),
                 residual[: len(perm)],
             )
+        if cfg.extra_markers:
+            labeled = _with_unlabeled(labeled, ros_to_motive(np.asarray(cfg.extra_markers, dtype=float)))
         rigid: tuple[nn.RigidBody, ...] = ()
         if np.any(valid):
             c = motive[valid].mean(axis=0)
@@ -513,6 +517,18 @@ class NatNetServer:
             precision_fraction=int((secs % 1.0) * 2**32) & 0x7FFFFFFF,
             params=0,
         )
+
+
+def _with_unlabeled(labeled: nn.LabeledMarkers, motive: np.ndarray) -> nn.LabeledMarkers:
+    """The frame's labeled-marker list with static unlabeled markers (Motive axes) appended."""
+    m = len(motive)
+    return nn.LabeledMarkers(
+        np.concatenate([labeled.ids, (60_000 + np.arange(m)).astype(np.int32)]),
+        np.concatenate([labeled.positions, motive.astype(np.float32)]),
+        np.concatenate([labeled.sizes, np.full(m, 0.012, np.float32)]),
+        np.concatenate([labeled.params, np.full(m, nn.MARKER_UNLABELED | nn.MARKER_PC_SOLVED, np.int16)]),
+        np.concatenate([labeled.residuals, np.full(m, 0.0002, np.float32)]),
+    )
 
 
 def free_udp_port(address: str = "127.0.0.1") -> int:
