@@ -13,6 +13,7 @@
   <exec_depend>oal_tracking</exec_depend>
   <exec_depend>oal_control</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

@@ -39,6 +39,8 @@ KEYS = {
             "diagnostic_msgs",
             "std_srvs",
             "std_msgs",
+            "visualization_msgs",
+            "tf2_msgs",
         )
     },
 }

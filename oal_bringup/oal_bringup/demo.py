@@ -64,10 +64,13 @@ class DemoConfig:
     out_dir: Path = Path("out/demo")
     run_name: str | None = None
     analyze: bool = True
+    repeats: int = 1  # trials in a row, each from the arena's start pose (the mock world's reset)
 
     def check(self) -> None:
         if self.cycles < 1:
             raise DemoError(f"cycles must be >= 1, got {self.cycles}")
+        if self.repeats < 1:
+            raise DemoError(f"repeats must be >= 1, got {self.repeats}")
         for name in ("period_s", "gait_rate_hz", "mocap_rate_hz"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
@@ -87,6 +90,7 @@ class DemoResult:
     wall_time_s: float = 0.0
     exit_codes: dict[str, int | None] = field(default_factory=dict)
     free_ground: dict[str, Any] = field(default_factory=dict)
+    bags: list[Path] = field(default_factory=list)  # every trial's bag, in order (bag_dir: the first)
 
 
 def _readiness(tty: Path) -> dict[str, launcher.Readiness]:
@@ -149,7 +153,8 @@ def run_demo(cfg: DemoConfig, log: Any = print) -> DemoResult:
             for spec in specs:
                 log(f"starting {spec.name}")
                 sup.start(spec)
-            result.bag_dir = _run_trial(cfg, sup, run_dir / "bags", result.arena_file, log)
+            result.bags = _run_trial(cfg, sup, run_dir / "bags", result.arena_file, log)
+            result.bag_dir = result.bags[0]
             result.exit_codes.update(sup.stop_all())
         bad = {k: v for k, v in result.exit_codes.items() if v not in (0, None)}
         if bad:
@@ -190,9 +195,9 @@ class _SupervisedStack:
         return getattr(self._stack, name)
 
 
-def _run_trial(cfg: DemoConfig, sup: Supervisor, bags: Path, arena_file: Path, log: Any) -> Path:
-    """One trial by the lab protocol (oal trial's runner): record, run the cycles, stop."""
-    plan = TrialPlan(gait=cfg.gait, output_dir=bags, arena=cfg.arena, cycles=cfg.cycles, repeats=1,
+def _run_trial(cfg: DemoConfig, sup: Supervisor, bags: Path, arena_file: Path, log: Any) -> list[Path]:
+    """The trials by the lab protocol (oal trial's runner): start pose, record, run the cycles, stop."""
+    plan = TrialPlan(gait=cfg.gait, output_dir=bags, arena=cfg.arena, cycles=cfg.cycles, repeats=cfg.repeats,
                      parameters={"period_s": cfg.period_s, "ramp_s": cfg.ramp_s, "rate_hz": cfg.gait_rate_hz})
     recorder = [str(rosenv.installed_executable("oal_tracking", "trial_recorder"))]
     context = rclpy.context.Context()
@@ -203,9 +208,12 @@ def _run_trial(cfg: DemoConfig, sup: Supervisor, bags: Path, arena_file: Path, l
         if not supervised.wait(lambda: stack.count_publishers("mocap/midline") > 0
                                and stack.count_publishers("joint_states") > 0, 30.0):
             raise DemoError("the bridge or the driver never published (see the logs)")
-        outcome = run_trial(plan, supervised, 1, ask=lambda _: None)
-        log(f"trial done: {outcome.cycles_seen} cycles in {outcome.duration_s:.1f} s -> {outcome.bag}")
-        return Path(outcome.bag)
+        done = []
+        for n in range(1, plan.repeats + 1):
+            outcome = run_trial(plan, supervised, n, ask=lambda _: None)
+            log(f"trial done: {outcome.cycles_seen} cycles in {outcome.duration_s:.1f} s -> {outcome.bag}")
+            done.append(Path(outcome.bag))
+        return done
     finally:
         stack.close()
         rclpy.utilities.try_shutdown(context=context)
@@ -229,6 +237,6 @@ def free_ground_reference(cfg: DemoConfig, arena: str = "free") -> dict[str, Any
 
 def _analyze(result: DemoResult) -> dict[str, Any]:
     report_dir = result.run_dir / "report"
-    metrics, kept = analyze([result.bag_dir], arena_file=result.arena_file)
+    metrics, kept = analyze(result.bags or [result.bag_dir], arena_file=result.arena_file)
     metrics["report"] = str(write_report(report_dir, metrics, kept))
     return metrics

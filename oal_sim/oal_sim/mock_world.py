@@ -163,6 +163,10 @@ class LatestMarkers:
         """The body's path since the last update: (K,) times, (K, N, 2) markers; shows the last."""
         self.update(markers_xy[-1])
 
+    def pending(self) -> bool:
+        """Part of the path still to be shown (a playback source); this one shows it at once."""
+        return False
+
     def markers(self, frame_index: int, t: float) -> tuple[np.ndarray, np.ndarray]:
         with self._lock:
             pos = self._pos.copy()
@@ -197,6 +201,10 @@ class MarkerPlayback(LatestMarkers):
         pieces = [(float(tk), self._lift(xy)) for tk, xy in zip(t, markers_xy, strict=True)]
         with self._lock:
             self._queue.extend(pieces)
+
+    def pending(self) -> bool:
+        with self._lock:
+            return bool(self._queue)
 
     def markers(self, frame_index: int, t: float) -> tuple[np.ndarray, np.ndarray]:
         with self._lock:
@@ -244,6 +252,11 @@ class MockWorld:
         self.loads = loads
         self.max_torque_nm = 0.0
         self._last: tuple[float, np.ndarray] | None = None
+        # the state a trial starts from (reset_to_start) and the lock that keeps a reset out of a step
+        self._initial_state = copy.deepcopy(world.state)
+        self.lock = threading.Lock()
+        self.resets = 0
+        self._reset_t = -math.inf  # servo readings sent before the last reset are not applied
         # the last state whose markers went to the marker source: (time, pose, actual joint angles)
         self._shown: tuple[float, np.ndarray, np.ndarray] = (0.0, world.state.pose.copy(),
                                                              world.state.r.copy())
@@ -266,6 +279,10 @@ class MockWorld:
             if not self.hold_start_shape:
                 self.world.set_shape(r)
             self._last = (reading.t, r)
+            if self.resets:  # carried back: the markers go on from where the reset's path takes them
+                st = self.world.state
+                self.markers.follow(*self._marker_path([(reading.t, st.pose.copy(), st.r.copy())]))
+                return None
             self._shown = (reading.t, self.world.state.pose.copy(), self.world.state.r.copy())
             self.markers.reset(self.world.markers())
             return None
@@ -348,7 +365,26 @@ class MockWorld:
         """Follow the servo stream until stop is set."""
         while not stop.is_set():
             for reading in self.catch_up(listener.receive_all(idle_timeout_s)):
-                self.apply(reading)
+                with self.lock:
+                    if reading.t >= self._reset_t:
+                        self.apply(reading)
+
+    def reset_to_start(self) -> np.ndarray:
+        """Put the body back in its start state (the arena's start pose, the start shape), as an
+        experimenter carries the robot back before a trial: the markers travel there (the marker
+        source's speed bound: no jump for the bridge's continuity gate), in the servos' present shape
+        as at launch (the start shape with hold_start_shape). Safe from another thread (the
+        service's); the servo stream goes on from its last reading. Returns the pose."""
+        with self.lock:
+            self.world.state = copy.deepcopy(self._initial_state)
+            self.world.set_shape(self.world.state.r)  # also drops the world's caches of the old state
+            # the world may lag the servo stream: readings sent before now belong to the last trial
+            self._reset_t = time.time()  # the mock bus stamps its readings with time.time()
+            self._last = None  # the next reading sets the servos' shape, as at launch
+            st = self.world.state
+            self.markers.follow(*self._marker_path([(self._shown[0], st.pose.copy(), st.r.copy())]))
+            self.resets += 1
+            return np.asarray(st.pose.copy())
 
     def catch_up(self, queued: list[ServoReading]) -> list[ServoReading]:
         """The queued readings to step through: when the world fell behind the stream, every one at

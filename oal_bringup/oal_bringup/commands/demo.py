@@ -21,6 +21,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "--arena", default="sparse_posts", help="arena name from config/arenas (default: %(default)s)"
     )
     p.add_argument("--cycles", type=int, default=3, help="gait cycles (default: %(default)s)")
+    p.add_argument("--repeats", type=int, default=1,
+                   help="trials in a row, each from the arena's start pose (default: %(default)s)")
     p.add_argument("--period", type=float, default=4.0, help="gait period, s (default: %(default)s)")
     p.add_argument("--ramp", type=float, default=1.0, help="ramp in/out, s (default: %(default)s)")
     p.add_argument("--seed", type=int, default=None, help="seed of a random arena (default: the file's)")
@@ -49,6 +51,7 @@ def run(args: argparse.Namespace) -> int:
         ground=args.ground,
         out_dir=Path(args.out),
         run_name=args.name,
+        repeats=args.repeats,
     )
     log = (
         (lambda text: print(text, file=sys.stderr, flush=True))
@@ -60,10 +63,11 @@ def run(args: argparse.Namespace) -> int:
     except (DemoError, SupervisorError) as exc:
         print(f"oal demo: failed: {exc}", file=sys.stderr)
         return 1
-    bag = res.report.get("bags", [{}])[0] if res.report else {}
+    bag = (res.report.get("bags") or [{}])[0] if res.report else {}
     summary: dict[str, Any] = {
         "run_dir": str(res.run_dir),
         "bag": str(res.bag_dir),
+        "bags": [str(b) for b in res.bags],
         "logs": str(res.log_dir),
         "report": res.report.get("report"),
         "arena": str(res.arena_file),

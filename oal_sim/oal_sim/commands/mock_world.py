@@ -8,6 +8,9 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from types import FrameType
 
+    from oal_sim.mock_world import MockWorld
+    from oal_sim.reset_service import ResetService
+
 DESCRIPTION = ("Follow the mock bus's servo positions (its --state-udp stream), move the simulated "
                "body among the arena's obstacles, and serve its eight midline markers to the mocap "
                "bridge through an embedded NatNet server. Runs until SIGINT/SIGTERM.")
@@ -93,6 +96,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="send the simulated yaw joint torques to the mock bus's --load-udp PORT (present load "
         "and joint_states effort then carry them; '' = none)",
     )
+    p.add_argument(
+        "--reset-service", action=argparse.BooleanOptionalAction, default=True,
+        help="serve /mock_world/reset (std_srvs/Trigger): the trial runner puts the body back at the "
+        "arena's start pose before each trial (default on)",
+    )
     p.set_defaults(func=run)
 
 
@@ -156,16 +164,20 @@ def run(args: argparse.Namespace) -> int:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    reset_service = _start_reset_service(mock, arena.name) if args.reset_service else None
     server.start()
     print(
         f"mock world ready: arena {arena.name} ({len(arena.posts)} posts, {len(arena.walls)} walls), "
         f"ground {args.ground}, NatNet {args.version} on command port {server.command_port}, "
-        f"servo state on udp {listener.port}",
+        f"servo state on udp {listener.port}"
+        + (f"; {reset_service.service} serves the start pose" if reset_service is not None else ""),
         flush=True,
     )
     try:
         mock.run(listener, stop)
     finally:
+        if reset_service is not None:
+            reset_service.close()
         server.stop()
         listener.close()
         if loads is not None:
@@ -184,3 +196,20 @@ def run(args: argparse.Namespace) -> int:
         flush=True,
     )
     return 0
+
+
+def _start_reset_service(mock: MockWorld, arena_name: str) -> ResetService:
+    """Serve /mock_world/reset: the body back at the start; the answer names the pose."""
+    from oal_sim.reset_service import ResetService
+
+    def reset() -> str:
+        import time
+
+        x, y, h = mock.reset_to_start()
+        t0 = time.monotonic()
+        while mock.markers.pending() and time.monotonic() - t0 < 10.0:  # the markers travel back
+            time.sleep(0.02)
+        return (f"mock world reset to the start of arena {arena_name}: x={x:.4f} y={y:.4f} "
+                f"heading={h:.4f} (reset {mock.resets}, markers back in {time.monotonic() - t0:.2f} s)")
+
+    return ResetService(reset).start()

@@ -24,14 +24,19 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
+from visualization_msgs.msg import MarkerArray
 
 from oal_description import node_shell
-from oal_description.arena import ArenaConfigError
+from oal_description.arena import ArenaConfigError, parse_arena
 from oal_description.node_entry import Stop, launch
 from oal_description.params import ParameterError
-from oal_description.robot import RobotConfigError
+from oal_description.robot import RobotConfigError, load_robot
+from oal_tracking.scene import SceneModel
+from oal_tracking.scene_msgs import MARKERS_TOPIC, MARKERS_TYPE, TF_TOPIC, TF_TYPE, live_tf, live_tf_class
 from oal_tracking.trials.bagio import BagError, BagWriter, check_writable
 from oal_tracking.trials.recorder_settings import NODE_NAME, PARAMETERS, settings_from_parameters
+from oal_tracking.trials.scene_tap import SceneFrame, SceneTap
 from oal_tracking.trials.sidecar import (
     arena_snapshot,
     finish_sidecar,
@@ -39,6 +44,10 @@ from oal_tracking.trials.sidecar import (
     robot_snapshot,
     write_sidecar,
 )
+
+#: What the recorder adds to a bag when the scene is on, and the recorded topics it is made from.
+SCENE_TOPICS = {TF_TOPIC: TF_TYPE, MARKERS_TOPIC: MARKERS_TYPE}
+SCENE_SOURCES = ("/mocap/midline", "/joint_states")
 
 
 def _msg_class(msgtype: str) -> Any:
@@ -59,6 +68,7 @@ class RecorderNode(node_shell.ShellNode):
         self.robot = robot_snapshot(s.robot_file)
         self.log_robot_file(None if self.robot["source"] is None else Path(self.robot["source"]))
         self.arena = arena_snapshot(s.arena, s.robot_file)
+        self.scene = self._scene_tap()
         self.writer: BagWriter | None = None
         self.sidecar: dict[str, Any] = {}
         self._failed: str | None = None
@@ -72,7 +82,7 @@ class RecorderNode(node_shell.ShellNode):
             bag = check_writable(s.output_dir, s.trial_name, s.min_free_bytes)
             writer = BagWriter(
                 bag,
-                s.topics,
+                {**s.topics, **(SCENE_TOPICS if self.scene is not None else {})},
                 flush_period_s=s.flush_period_s,
                 min_free_bytes=s.min_free_bytes,
                 custom_data={"oal_sidecar": "trial.yaml"},
@@ -83,12 +93,13 @@ class RecorderNode(node_shell.ShellNode):
         self.writer = writer
         start_ns = self.get_clock().now().nanoseconds
         self.sidecar = new_sidecar(
-            s.trial_name, start_ns, info=s.info, robot=self.robot, arena=self.arena, topics=list(s.topics)
+            s.trial_name, start_ns, info=s.info, robot=self.robot, arena=self.arena,
+            topics=list(writer.topics),
         )
         write_sidecar(bag, self.sidecar)
         reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         best_effort = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
-        for topic, msgtype in writer.topics.items():
+        for topic, msgtype in s.topics.items():  # the scene topics are this node's own
             qos = reliable
             pubs = self.get_publishers_info_by_topic(topic)
             if any(p.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for p in pubs):
@@ -101,7 +112,12 @@ class RecorderNode(node_shell.ShellNode):
             )
         self._diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self._flush_timer = self.create_timer(min(0.1, writer.flush_period_s / 2), self._poll)
-        self._received = dict.fromkeys(writer.topics, 0)
+        self._received = dict.fromkeys(s.topics, 0)
+        if self.scene is not None:
+            self._markers_pub = self.create_publisher(MarkerArray, MARKERS_TOPIC, 10)
+            tf_cls = live_tf_class()
+            self._tf_cls = tf_cls
+            self._tf_pub = None if tf_cls is None else self.create_publisher(tf_cls, TF_TOPIC, 100)
         # diagnostics also tell a trial runner that data flows (per-topic received counts)
         self._diag_timer = self.create_timer(0.25, self._publish_diagnostics)
         self.get_logger().info(
@@ -110,12 +126,40 @@ class RecorderNode(node_shell.ShellNode):
         )
 
     def _callback_for(self, writer: BagWriter, topic: str) -> Callable[[bytes], None]:
+        scene = self.scene
+
         def callback(data: bytes) -> None:
             if self._failed is None:
-                writer.write(topic, self.get_clock().now().nanoseconds, data)
+                now = self.get_clock().now().nanoseconds
+                writer.write(topic, now, data)
                 self._received[topic] += 1
+                if scene is not None and topic == SCENE_SOURCES[0]:
+                    self._scene_frame(writer, scene.midline(data), now)
+                elif scene is not None and topic == SCENE_SOURCES[1]:
+                    scene.joint_states(data)
 
         return callback
+
+    def _scene_tap(self) -> SceneTap | None:
+        """The scene of this trial (the arena of its sidecar), when asked for and the midline is recorded."""
+        s = self.settings
+        if not s.scene or SCENE_SOURCES[0] not in s.topics:
+            return None
+        robot = load_robot(s.robot_file)
+        arena = parse_arena(self.arena["layout"], robot=robot) if self.arena else None
+        return SceneTap(SceneModel.from_robot(robot, arena), list(robot.yaw_joint_names), s.scene_rate_hz)
+
+    def _scene_frame(self, writer: BagWriter, frame: SceneFrame | None, now_ns: int) -> None:
+        """Publish one scene frame and write it into the bag (received time, as every topic)."""
+        if frame is None:
+            return
+        for arr in frame.markers:
+            self._markers_pub.publish(arr)
+            writer.write(MARKERS_TOPIC, now_ns, serialize_message(arr))
+        if frame.tf is not None:
+            writer.write(TF_TOPIC, now_ns, frame.tf)
+            if self._tf_pub is not None and frame.link0 is not None:
+                self._tf_pub.publish(live_tf(self._tf_cls, frame.t_ns, frame.link0))
 
     def _poll(self) -> None:
         if self._failed is not None or self.writer is None:

@@ -54,6 +54,10 @@ PARAMETERS = ParamTable(
             "trial_info", "str", "", "JSON/YAML mapping for the sidecar: gait, gait_parameters, repeat, ..."
         ),
         Param("arena", "str", "", "arena name or file recorded in the sidecar"),
+        Param("scene", "bool", True, "publish and record TF world -> link_0 (/tf) and scene/markers (posts, "
+              "midline, contacts) from the recorded mocap/midline and joint_states"),
+        Param("scene_rate_hz", "float", 20.0, "scene frames per second (the midline's rate at most)",
+              low=0.0, high=1000.0, low_open=True),
         ROBOT_FILE,
     ),
 )
@@ -71,6 +75,8 @@ class RecorderSettings:
     info: dict[str, Any]
     arena: str | None
     robot_file: str | None
+    scene: bool = True
+    scene_rate_hz: float = 20.0
 
 
 def parse_trial_info(text: str) -> dict[str, Any]:
@@ -105,4 +111,6 @@ def settings_from_parameters(values: Mapping[str, Any]) -> RecorderSettings:
         info=parse_trial_info(v["trial_info"]),
         arena=v["arena"] or None,
         robot_file=v["robot_file"] or None,
+        scene=v["scene"],
+        scene_rate_hz=v["scene_rate_hz"],
     )

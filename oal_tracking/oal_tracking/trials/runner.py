@@ -23,6 +23,8 @@ GAIT_NODE = "gait_generator"
 #: gait_generator parameters a parameter file may set (start_on_launch is the runner's business).
 SETTABLE = ("gait", "gait_file", "period_s", "cycles", "rate_hz", "amplitude_scale", "ramp_s",
             "joint_limit_rad")
+#: The service (std_srvs/Trigger) of a simulated world that puts the robot at the arena's start.
+WORLD_RESET_SERVICE = "/mock_world/reset"
 #: Components whose streams a trial needs (the recorder is always needed).
 COMPONENTS = ("driver", "mocap")
 
@@ -201,6 +203,14 @@ class Stack(Protocol):
         """Why the running recorder is not recording (None: it is)."""
         ...
 
+    def reset_world(self) -> str | None:
+        """Put a simulated robot back at the arena's start (its answer); None when none can (real robot)."""
+        ...
+
+    def start_pose(self, newer_than: float) -> dict[str, Any] | None:
+        """The mocap's body pose (x, y, heading; world frame) measured after monotonic time ``newer_than``."""
+        ...
+
 
 @dataclass
 class TrialOutcome:
@@ -252,10 +262,16 @@ def run_trial(plan: TrialPlan, stack: Stack, n: int, ask: Callable[[str], Any] =
     tag = f"trial {n}/{plan.repeats}"
     _return_to_start(stack, timeout_s=2 * ramp + 10.0)
     stack.set_gait_parameters(params)
+    reset = stack.reset_world()  # a simulated robot goes back to the start as a real one is carried
+    if reset is not None:
+        stack.log(f"{tag}: {reset}")
+    placed = time.monotonic()
     stack.wait(lambda: False, plan.settle_s)  # hold the straight pose
     if plan.prompt:
         ask(f"trial {n}: place the robot at the start of arena {plan.arena!r}, then press Enter ")
+        placed = time.monotonic()
     _check_live(stack, plan, n)
+    start = stack.start_pose(placed)
     name = bag_name(plan.date, plan.gait, plan.arena, n)
     info = {
         "gait": plan.gait,
@@ -265,6 +281,9 @@ def run_trial(plan: TrialPlan, stack: Stack, n: int, ask: Callable[[str], Any] =
         "repeats": plan.repeats,
         "protocol": "oal trial",
         "checks_skipped": list(plan.allow_missing),
+        # where this repeat began: measured by the mocap; `reset` says who put it there
+        "start_pose": None if start is None else {**start,
+                                                  "reset": reset or "placed by the experimenter"},
     }
     arena = plan.arena if plan.arena != "none" else None
     handle = None

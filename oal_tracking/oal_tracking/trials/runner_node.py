@@ -11,6 +11,7 @@ node's own executable code, ``python -m oal_tracking.trials.recorder_node``), st
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -22,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.srv import SetParameters
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -35,6 +37,7 @@ from oal_description.robot import load_robot
 from oal_tracking.midline_cloud import MidlineCloudError, unpack_midline
 from oal_tracking.trials.runner import (
     GAIT_NODE,
+    WORLD_RESET_SERVICE,
     GaitStateView,
     TrialError,
     TrialOutcome,
@@ -43,6 +46,9 @@ from oal_tracking.trials.runner import (
 )
 
 RECORDER_NODE = "trial_recorder"
+#: How long the simulated world's start-pose service (oal_sim.reset_service) may take to be discovered.
+RESET_DISCOVERY_S = 3.0
+WORLD_NODE = WORLD_RESET_SERVICE.split("/")[1]  # the node serving it (oal_sim.reset_service)
 #: Before a trial starts, the recorder must have received messages on these (when published).
 FLOWING_TOPICS = ("/gait_state", "/joint_commands", "/joint_states", "/mocap/midline", "/mocap/body_pose")
 #: What each component of the stack must be publishing, and who publishes it.
@@ -79,6 +85,10 @@ class RosStack(TypedNode):
         self._start = self.create_client(Trigger, f"/{GAIT_NODE}/start")
         self._stop = self.create_client(Trigger, f"/{GAIT_NODE}/stop")
         self._set = self.create_client(SetParameters, f"/{GAIT_NODE}/set_parameters")
+        self._reset = self.create_client(Trigger, WORLD_RESET_SERVICE)
+        self._reset_present: bool | None = None  # looked for once, before the first trial
+        self._pose: tuple[float, dict[str, Any]] | None = None  # (monotonic receive time, pose)
+        self.create_subscription(PoseStamped, "mocap/body_pose", self._on_pose, qos_profile_sensor_data)
         self._executor = SingleThreadedExecutor(context=context)
         self._executor.add_node(self)
         self._recorder_cmd = recorder_cmd or [sys.executable, "-m", "oal_tracking.trials.recorder_node"]
@@ -97,6 +107,14 @@ class RosStack(TypedNode):
 
     def _on_joint_states(self, msg: JointState) -> None:
         self._last["joint_states"] = time.monotonic()
+
+    def _on_pose(self, msg: PoseStamped) -> None:
+        q = msg.pose.orientation
+        yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+        p = msg.pose.position
+        if all(math.isfinite(v) for v in (p.x, p.y, yaw)):
+            self._pose = (time.monotonic(), {"x": round(p.x, 5), "y": round(p.y, 5), "heading": round(yaw, 5),
+                                             "frame": msg.header.frame_id, "source": "mocap/body_pose"})
 
     def _on_midline(self, msg: PointCloud2) -> None:
         self._last["mocap/midline"] = time.monotonic()
@@ -176,6 +194,33 @@ class RosStack(TypedNode):
         if not self.wait(future.done, timeout_s):
             raise TrialError(f"{what}: {client.srv_name} did not answer within {timeout_s:.0f} s")
         return future.result()
+
+    def _world_node_seen(self) -> bool:
+        return WORLD_NODE in self.get_node_names() or self._reset.service_is_ready()
+
+    def reset_world(self) -> str | None:
+        if self._reset_present is None:  # looked for once: a real robot has no simulated world
+            # discovery shows the nodes of one launch together: with the gait generator in the graph
+            # (the runner has heard it by now) and still no mock_world half a second on, there is none
+            seen = self.wait(self._world_node_seen, 0.5)
+            if not seen and GAIT_NODE not in self.get_node_names():
+                seen = self.wait(self._world_node_seen, RESET_DISCOVERY_S)
+            self._reset_present = seen
+        if not self._reset_present:
+            return None
+        if not self.wait(self._reset.service_is_ready, 10.0):  # its node is there: so must the service be
+            raise TrialError(f"{WORLD_RESET_SERVICE} not available within 10 s, though {WORLD_NODE} runs")
+        future = self._reset.call_async(Trigger.Request())
+        if not self.wait(future.done, 10.0):
+            raise TrialError(f"{WORLD_RESET_SERVICE} did not answer within 10 s")
+        res = future.result()
+        if not res.success:
+            raise TrialError(f"{WORLD_RESET_SERVICE} refused: {res.message}")
+        return str(res.message)
+
+    def start_pose(self, newer_than: float) -> dict[str, Any] | None:
+        self.wait(lambda: self._pose is not None and self._pose[0] > newer_than, 1.0)
+        return None if self._pose is None or self._pose[0] <= newer_than else dict(self._pose[1])
 
     def set_gait_parameters(self, values: dict[str, Any]) -> None:
         params = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
