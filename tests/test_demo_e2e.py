@@ -11,12 +11,14 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
@@ -69,8 +71,10 @@ def demo(tmp_path_factory):
 def demo_posts(tmp_path_factory):
     # `make demo`'s own trial (about 35 s): among sparse posts its three cycles show the phenomenon
     # however busy the machine (a shortened one cycle trial moved +0.17 to +0.42 BL: the mocap can
-    # lag the gait by up to 1 s where the world falls behind real time, a large part of one cycle)
-    return _run_demo(tmp_path_factory.mktemp("demo_posts"))
+    # lag the gait by up to 1 s where the world falls behind real time, a large part of one cycle).
+    # Twice in a row (--repeats 2): the second starts where the first did (the tests at the end);
+    # the report's numbers are the first trial's.
+    return _run_demo(tmp_path_factory.mktemp("demo_posts"), "--repeats", "2")
 
 
 def _read_bag(bag: Path):
@@ -203,3 +207,83 @@ def test_joint_states_effort_is_the_simulated_joint_torque(which, request):
     assert np.mean(match) > 0.95, (
         f"{np.mean(match):.2f} of the effort samples match a recent simulated torque"
     )
+
+
+# ----------------------------------------------------------------------------- repeats, TF and markers
+# demo_posts runs `make demo`'s trial twice (--repeats 2): each starts at the arena's start pose (the
+# mock world's /mock_world/reset), the sidecars record it, and the bags carry TF world -> link_0 and
+# the scene markers.
+
+
+def _read_in_order(bag: Path) -> dict[str, list]:
+    msgs: dict[str, list] = {}
+    for path in sorted(bag.glob("*.mcap")):
+        with open(path, "rb") as fh:
+            for _s, channel, message, decoded in make_reader(fh, decoder_factories=[DecoderFactory()]) \
+                    .iter_decoded_messages():
+                msgs.setdefault(channel.topic, []).append((message.log_time, decoded))
+    for v in msgs.values():  # the segment files are read in name order (_10 before _2): time order
+        v.sort(key=lambda item: item[0])
+    return msgs
+
+
+def test_two_trials_start_from_the_same_pose(demo_posts):
+    summary = demo_posts
+    bags = [Path(b) for b in summary["bags"]]
+    assert len(bags) == 2
+    starts = [yaml.safe_load((b / "trial.yaml").read_text())["start_pose"] for b in bags]
+    for s in starts:
+        assert s["source"] == "mocap/body_pose" and s["reset"].startswith("mock world reset to the start")
+    assert math.hypot(starts[1]["x"] - starts[0]["x"], starts[1]["y"] - starts[0]["y"]) < 0.002
+    assert abs(math.remainder(starts[1]["heading"] - starts[0]["heading"], 2 * math.pi)) < 0.01
+    # ... though the first trial ended far from there (without the reset the second would start there)
+    poses = _read_in_order(bags[0])["/mocap/body_pose"]
+    end = poses[-1][1].pose.position
+    assert math.hypot(end.x - starts[0]["x"], end.y - starts[0]["y"]) > 0.05
+    # and both in the recorded bags: the first body pose of trial 2 is the start (body_pose: centroid)
+    first = _read_in_order(bags[1])["/mocap/body_pose"][0][1].pose.position
+    assert math.hypot(first.x - starts[0]["x"], first.y - starts[0]["y"]) < 0.002
+
+
+def test_bag_has_tf_and_scene_markers(demo_posts):
+    summary = demo_posts
+    bag = Path(summary["bags"][1])
+    side = yaml.safe_load((bag / "trial.yaml").read_text())
+    posts = np.array(side["arena"]["layout"]["posts"]["centers"])
+    msgs = _read_in_order(bag)
+    tf = msgs["/tf"]
+    duration = 3 * 4.0 + 2 * 1.0  # the demo's three 4 s cycles and 1 s ramps
+    assert len(tf) >= 0.6 * 20 * duration  # 20 scene frames per second
+    clouds = sorted(((m.header.stamp.sec, m.header.stamp.nanosec), unpack_midline(m))
+                    for _, m in msgs["/mocap/midline"])
+    stamps = [k for k, _ in clouds]
+    for _, m in tf[:: max(1, len(tf) // 10)]:
+        (t,) = m.transforms
+        assert (t.header.frame_id, t.child_frame_id) == ("world", "link_0")
+        # link_0's origin is the head link's midpoint (s = 0.03 m: head tip to joint_1 at 0.06 m), where
+        # robot.yaml puts marker 1; within a centimetre, as the fit takes joint_1 from joint_states, which
+        # run ahead of the simulated mocap (the mock world shows its markers behind the servos)
+        key = (t.header.stamp.sec, t.header.stamp.nanosec)
+        ml = clouds[stamps.index(key)][1]
+        p = np.array([t.transform.translation.x, t.transform.translation.y])
+        assert np.linalg.norm(p - ml.positions[0, :2]) < 0.01
+        assert abs(t.transform.rotation.x) < 1e-12 and abs(t.transform.rotation.y) < 1e-12
+    arrays = [a for _, a in msgs["/scene/markers"]]
+    body = [{m.ns: m for m in a.markers} for a in arrays if any(m.ns == "midline" for m in a.markers)]
+    fixed = [a.markers for a in arrays if all(m.ns == "posts" for m in a.markers)]
+    assert len(body) + len(fixed) == len(arrays) and len(body) == len(tf)
+    assert len(fixed) >= 0.6 * duration  # the posts once a second
+    for shown in (fixed[0], fixed[-1]):
+        np.testing.assert_allclose([[m.pose.position.x, m.pose.position.y] for m in shown], posts)
+        diameter = 2 * side["arena"]["layout"]["posts"]["radius"]
+        assert [m.scale.x for m in shown] == pytest.approx([diameter] * len(posts))
+    assert all(len(b["midline"].points) == 8 for b in body)
+    assert any(len(b["contacts"].points) for b in body), "no contact shown"
+
+
+def test_the_foxglove_layout_shows_topics_the_bag_has(demo_posts):
+    layout = (Path(__file__).resolve().parents[1] / "docs" / "foxglove_trial_layout.json").read_text()
+    json.loads(layout)
+    named = set(re.findall(r'"(/[a-z_/]+)', layout))
+    have = set(_read_in_order(Path(demo_posts["bags"][1])))
+    assert named and named <= have, named - have

@@ -31,7 +31,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "record", help="record a trial into a rosbag2 (MCAP) bag (ros2 run oal_tracking trial_recorder)",
         description="Record the trial topics (joint_commands, joint_states, mocap/midline, mocap/body_pose, "
                     "gait_state, diagnostics) into <output-dir>/<name>/ as a rosbag2 MCAP bag with a "
-                    "trial.yaml sidecar, until SIGINT/SIGTERM. Refuses an existing bag directory, an "
+                    "trial.yaml sidecar, plus /tf (world -> link_0) and scene/markers made from them "
+                    "(parameter scene), until SIGINT/SIGTERM. Refuses an existing bag directory, an "
                     "unwritable directory or a disk short of space. Options map onto the node's "
                     "parameters; anything after --ros-args goes to ROS.",
         epilog=EPILOG, formatter_class=table_help(_parameter_help))
