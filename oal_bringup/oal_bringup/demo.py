@@ -202,7 +202,7 @@ def _run_trial(cfg: DemoConfig, sup: Supervisor, bags: Path, arena_file: Path, l
     recorder = [str(rosenv.installed_executable("oal_tracking", "trial_recorder"))]
     context = rclpy.context.Context()
     rclpy.init(context=context)
-    stack = RosStack(context=context, recorder_cmd=recorder, log=log)
+    stack = RosStack(context=context, recorder_cmd=recorder, log=log, world_reset="required")
     try:
         supervised = _SupervisedStack(stack, sup, arena_file)
         if not supervised.wait(lambda: stack.count_publishers("mocap/midline") > 0

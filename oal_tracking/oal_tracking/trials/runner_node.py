@@ -48,6 +48,8 @@ from oal_tracking.trials.runner import (
 RECORDER_NODE = "trial_recorder"
 #: How long the simulated world's start-pose service (oal_sim.reset_service) may take to be discovered.
 RESET_DISCOVERY_S = 3.0
+REQUIRED_DISCOVERY_S = 20.0
+WORLD_RESET_MODES = ("auto", "required")
 WORLD_NODE = WORLD_RESET_SERVICE.split("/")[1]  # the node serving it (oal_sim.reset_service)
 #: Before a trial starts, the recorder must have received messages on these (when published).
 FLOWING_TOPICS = ("/gait_state", "/joint_commands", "/joint_states", "/mocap/midline", "/mocap/body_pose")
@@ -65,8 +67,13 @@ class RosStack(TypedNode):
         log: Callable[[str], None] | None = None,
         expected_markers: int | None = None,
         ros_block: Callable[[], AbstractContextManager[None]] = nullcontext,
+        world_reset: str = "auto",
     ) -> None:
         super().__init__("trial_runner", context=context)
+        if world_reset not in WORLD_RESET_MODES:
+            raise TrialError(f"world_reset: {world_reset!r} is not one of {WORLD_RESET_MODES}")
+        # auto: reset a simulated world when one is seen; required: a simulated stack (the demo) must have it
+        self._world_reset = world_reset
         self._ros_block = ros_block  # wraps every spin (ClientSession.ros: signals held until it returns)
         self.gait_state = GaitStateView()
         self.create_subscription(DiagnosticArray, "gait_state", self._on_state, 50)
@@ -199,9 +206,13 @@ class RosStack(TypedNode):
         return WORLD_NODE in self.get_node_names() or self._reset.service_is_ready()
 
     def reset_world(self) -> str | None:
+        if self._world_reset == "required" and not self.wait(self._world_node_seen, REQUIRED_DISCOVERY_S):
+            raise TrialError(f"no {WORLD_RESET_SERVICE} within {REQUIRED_DISCOVERY_S:.0f} s: is mock_world "
+                             "running (with its reset service)?")
         if self._reset_present is None:  # looked for once: a real robot has no simulated world
-            # discovery shows the nodes of one launch together: with the gait generator in the graph
-            # (the runner has heard it by now) and still no mock_world half a second on, there is none
+            # with the gait generator already in the graph and still no mock_world half a second on,
+            # take it there is none (a lab run does not wait); discovery can be slower than that on a
+            # busy machine, so a stack known to be simulated asks for "required"
             seen = self.wait(self._world_node_seen, 0.5)
             if not seen and GAIT_NODE not in self.get_node_names():
                 seen = self.wait(self._world_node_seen, RESET_DISCOVERY_S)
