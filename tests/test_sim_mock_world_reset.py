@@ -129,3 +129,35 @@ def test_readings_sent_before_the_reset_are_not_applied():
     mock.run(Queued(), stop)
     np.testing.assert_allclose(world.state.pose, arena.start_pose, atol=1e-9)
     np.testing.assert_allclose(world.state.r, 0.0, atol=1e-3)
+
+
+def test_a_reset_asked_from_another_thread_is_done_by_the_stepping_loop():
+    """The service thread asks; the loop that steps the world does it between two readings, however
+    busy it is (a lock shared with the loop would starve the service)."""
+    import threading
+    import time
+
+    robot = load_robot()
+    arena = load_arena("free", robot=robot)
+    world = World(robot, arena, "coulomb")
+    mock = MockWorld(robot, world, MarkerPlayback(world.markers(), 0.03, 0.01))
+    stop = threading.Event()
+    drive = ShapeDrive(Serpenoid(), period_s=1.5)
+
+    class Streaming:  # a servo stream that never pauses
+        t = time.time()
+
+        def receive_all(self, timeout_s):
+            self.t += 0.02
+            return [ServoReading(self.t, _ticks(robot, drive.angles(np.array([self.t % 3.0]))[0]))]
+
+    loop = threading.Thread(target=mock.run, args=(Streaming(), stop))
+    loop.start()
+    try:
+        time.sleep(1.0)
+        pose = mock.request_reset(timeout_s=5.0)
+    finally:
+        stop.set()
+        loop.join(timeout=10)
+    np.testing.assert_allclose(pose, arena.start_pose, atol=1e-12)
+    assert mock.resets == 1

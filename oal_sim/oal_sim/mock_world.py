@@ -22,6 +22,7 @@ import copy
 import csv
 import json
 import math
+import queue
 import socket
 import threading
 import time
@@ -252,9 +253,11 @@ class MockWorld:
         self.loads = loads
         self.max_torque_nm = 0.0
         self._last: tuple[float, np.ndarray] | None = None
-        # the state a trial starts from (reset_to_start) and the lock that keeps a reset out of a step
+        # the state a trial starts from (reset_to_start); resets asked for from another thread wait in
+        # a queue for the stepping loop (a lock would starve: the loop takes it back at once)
         self._initial_state = copy.deepcopy(world.state)
-        self.lock = threading.Lock()
+        self._reset_requests: queue.SimpleQueue[tuple[threading.Event, list[np.ndarray]]]
+        self._reset_requests = queue.SimpleQueue()
         self.resets = 0
         self._reset_t = -math.inf  # servo readings sent before the last reset are not applied
         # the last state whose markers went to the marker source: (time, pose, actual joint angles)
@@ -365,26 +368,41 @@ class MockWorld:
         """Follow the servo stream until stop is set."""
         while not stop.is_set():
             for reading in self.catch_up(listener.receive_all(idle_timeout_s)):
-                with self.lock:
-                    if reading.t >= self._reset_t:
-                        self.apply(reading)
+                self._serve_resets()
+                if reading.t >= self._reset_t:  # sent after the last reset
+                    self.apply(reading)
+            self._serve_resets()
+
+    def request_reset(self, timeout_s: float = 10.0) -> np.ndarray:
+        """reset_to_start from another thread (the reset service): done by the stepping loop of run
+        between two readings; returns the pose, MockWorldError if the loop did not get to it."""
+        done, box = threading.Event(), list[np.ndarray]()
+        self._reset_requests.put((done, box))
+        if not done.wait(timeout_s):
+            raise MockWorldError(f"the mock world did not get to the reset within {timeout_s:g} s")
+        return np.asarray(box[0])
+
+    def _serve_resets(self) -> None:
+        while not self._reset_requests.empty():
+            done, box = self._reset_requests.get()
+            box.append(self.reset_to_start())
+            done.set()
 
     def reset_to_start(self) -> np.ndarray:
         """Put the body back in its start state (the arena's start pose, the start shape), as an
         experimenter carries the robot back before a trial: the markers travel there (the marker
         source's speed bound: no jump for the bridge's continuity gate), in the servos' present shape
-        as at launch (the start shape with hold_start_shape). Safe from another thread (the
-        service's); the servo stream goes on from its last reading. Returns the pose."""
-        with self.lock:
-            self.world.state = copy.deepcopy(self._initial_state)
-            self.world.set_shape(self.world.state.r)  # also drops the world's caches of the old state
-            # the world may lag the servo stream: readings sent before now belong to the last trial
-            self._reset_t = time.time()  # the mock bus stamps its readings with time.time()
-            self._last = None  # the next reading sets the servos' shape, as at launch
-            st = self.world.state
-            self.markers.follow(*self._marker_path([(self._shown[0], st.pose.copy(), st.r.copy())]))
-            self.resets += 1
-            return np.asarray(st.pose.copy())
+        as at launch (the start shape with hold_start_shape). In the stepping thread (from another one:
+        request_reset). Returns the pose."""
+        self.world.state = copy.deepcopy(self._initial_state)
+        self.world.set_shape(self.world.state.r)  # also drops the world's caches of the old state
+        # the world may lag the servo stream: readings sent before now belong to the last trial
+        self._reset_t = time.time()  # the mock bus stamps its readings with time.time()
+        self._last = None  # the next reading sets the servos' shape, as at launch
+        st = self.world.state
+        self.markers.follow(*self._marker_path([(self._shown[0], st.pose.copy(), st.r.copy())]))
+        self.resets += 1
+        return np.asarray(st.pose.copy())
 
     def catch_up(self, queued: list[ServoReading]) -> list[ServoReading]:
         """The queued readings to step through: when the world fell behind the stream, every one at

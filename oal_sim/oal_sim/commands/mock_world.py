@@ -205,7 +205,7 @@ def _start_reset_service(mock: MockWorld, arena_name: str) -> ResetService:
     def reset() -> str:
         import time
 
-        x, y, h = mock.reset_to_start()
+        x, y, h = mock.request_reset()
         t0 = time.monotonic()
         while mock.markers.pending() and time.monotonic() - t0 < 10.0:  # the markers travel back
             time.sleep(0.02)
