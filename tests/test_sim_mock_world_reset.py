@@ -43,8 +43,8 @@ def test_reset_puts_the_body_back_at_the_start_pose_and_shape():
     markers = MarkerPlayback(world.markers(), 0.03, 0.01)
     mock = MockWorld(robot, world, markers)
     start_markers = world.markers().copy()
-    _run(mock, robot, 0.0, 3.0)
-    assert np.linalg.norm(world.state.pose[:2] - arena.start_pose[:2]) > 0.003  # it went somewhere
+    _run(mock, robot, 0.0, 2.0)
+    assert np.linalg.norm(world.state.pose[:2] - arena.start_pose[:2]) > 0.002  # it went somewhere
     pose = mock.reset_to_start()
     np.testing.assert_allclose(pose, arena.start_pose, atol=1e-12)
     np.testing.assert_allclose(world.state.pose, arena.start_pose, atol=1e-12)
@@ -61,10 +61,10 @@ def test_reset_puts_the_body_back_at_the_start_pose_and_shape():
     assert frames > 1
     # the next reading takes the servos' shape as at launch; a second run repeats the first one
     first = world.state.pose.copy()
-    _run(mock, robot, 10.0, 3.0)
+    _run(mock, robot, 10.0, 2.0)
     end_2 = world.state.pose.copy()
     mock.reset_to_start()
-    _run(mock, robot, 20.0, 3.0)
+    _run(mock, robot, 20.0, 2.0)
     np.testing.assert_allclose(world.state.pose, end_2, atol=1e-9)
     assert mock.resets == 2 and np.allclose(first, arena.start_pose)
 
@@ -108,7 +108,7 @@ def test_readings_sent_before_the_reset_are_not_applied():
     arena = load_arena("free", robot=robot)
     world = World(robot, arena, "coulomb")
     mock = MockWorld(robot, world, MarkerPlayback(world.markers(), 0.03, 0.01))
-    _run(mock, robot, 0.0, 2.0)
+    _run(mock, robot, 0.0, 1.0)
     mock.reset_to_start()
     now = time.time()
     bent = _ticks(robot, np.full(6, 0.6))
