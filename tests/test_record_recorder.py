@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 import yaml
 
+from oal_description.arena import load_arena
 from oal_tracking.midline_cloud import make_midline, unpack_midline
 from oal_tracking.trials.bagio import read_bag
 from support.ros import installed_executable, private_node, running, spin_until, workspace_env
@@ -165,6 +166,10 @@ def test_every_message_read_back_equal_by_independent_reader(ros, tmp_path):
         trial_info='{"gait": "ellipse_pi4", "gait_parameters": {"phi": 0.785}, "repeat": 2}',
         arena="single_post",
     )
+    from visualization_msgs.msg import MarkerArray
+
+    live: list = []  # the scene the recorder publishes while it records (posts, midline, contacts)
+    node.create_subscription(MarkerArray, "scene/markers", live.append, 100)
     with running(cmd, env=workspace_env()) as proc:
         wait_for_subscriber(node, ex, pubs)
         for i in range(120):
@@ -239,6 +244,15 @@ def test_every_message_read_back_equal_by_independent_reader(ros, tmp_path):
     assert side["robot"]["name"] == "oal_snake" and side["software_version"]
     assert side["start_time_ns"] < side["end_time_ns"]
     assert side["message_counts"]["/mocap/midline"] == 120
+    # the scene, made from the midline stamps (1 s of 120 FPS: 20 frames), live and in the bag
+    body = [a for a in got["/scene/markers"] if a.markers[0].ns == "midline"]
+    assert 19 <= len(body) <= 21 and len(got["/tf"]) == len(body)
+    assert {t.transforms[0].child_frame_id for t in got["/tf"]} == {"link_0"}
+    posts = [a for a in got["/scene/markers"] if a.markers[0].ns == "posts"]
+    x, y = load_arena("single_post").posts[0]
+    assert posts and (posts[0].markers[0].pose.position.x, posts[0].markers[0].pose.position.y) == (x, y)
+    assert spin_until(ex, lambda: len(live) >= len(got["/scene/markers"]), 10.0), (len(live), len(got))
+    assert [m.ns for a in live for m in a.markers] == [m.ns for a in got["/scene/markers"] for m in a.markers]
 
 
 def test_sigkill_leaves_bag_readable_up_to_last_flush(ros, tmp_path):
