@@ -51,9 +51,9 @@ def test_reset_puts_the_body_back_at_the_start_pose_and_shape():
     np.testing.assert_allclose(world.markers(), start_markers, atol=1e-12)
     # the markers travel back at the playback's bound (1 cm a frame: carried, no jump for the bridge)
     before, _ = markers.markers(0, 0.0)
-    assert markers.pending()
+    assert not markers.reached(mock.reset_mark)
     frames = 1
-    while markers.pending():
+    while not markers.reached(mock.reset_mark):
         shown, _ = markers.markers(frames, 0.0)
         assert np.max(np.linalg.norm(shown[:, :2] - before[:, :2], axis=1)) <= 0.01 + 1e-12
         before, frames = shown, frames + 1

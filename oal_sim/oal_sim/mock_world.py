@@ -164,9 +164,13 @@ class LatestMarkers:
         """The body's path since the last update: (K,) times, (K, N, 2) markers; shows the last."""
         self.update(markers_xy[-1])
 
-    def pending(self) -> bool:
-        """Part of the path still to be shown (a playback source); this one shows it at once."""
-        return False
+    def mark(self) -> int:
+        """A mark of the path given so far: reached(mark) once all of it has been shown."""
+        return 0
+
+    def reached(self, mark: int) -> bool:
+        """This source shows a path at once."""
+        return True
 
     def markers(self, frame_index: int, t: float) -> tuple[np.ndarray, np.ndarray]:
         with self._lock:
@@ -191,21 +195,28 @@ class MarkerPlayback(LatestMarkers):
         self._queue: deque[tuple[float, np.ndarray]] = deque()
         self._shown_t = -math.inf
         self.max_lag_s = 0.0  # the longest the shown body was behind the simulated one (s of its time)
+        self._pieces_in = self._pieces_out = 0  # pieces of path queued and shown (mark, reached)
         self.behind_frames = 0  # frames that ended still behind the simulated body
 
     def reset(self, markers_xy: np.ndarray) -> None:
         with self._lock:
             self._queue.clear()
+            self._pieces_out = self._pieces_in
         self.update(markers_xy)
 
     def follow(self, t: np.ndarray, markers_xy: np.ndarray) -> None:
         pieces = [(float(tk), self._lift(xy)) for tk, xy in zip(t, markers_xy, strict=True)]
         with self._lock:
             self._queue.extend(pieces)
+            self._pieces_in += len(pieces)
 
-    def pending(self) -> bool:
+    def mark(self) -> int:
         with self._lock:
-            return bool(self._queue)
+            return self._pieces_in
+
+    def reached(self, mark: int) -> bool:
+        with self._lock:
+            return self._pieces_out >= mark
 
     def markers(self, frame_index: int, t: float) -> tuple[np.ndarray, np.ndarray]:
         with self._lock:
@@ -218,6 +229,7 @@ class MarkerPlayback(LatestMarkers):
                     shown = nxt
                     self._shown_t = t_next
                     self._queue.popleft()
+                    self._pieces_out += 1
                     continue
                 if shown is start:  # a piece longer than the bound: go part of the way (straight)
                     shown = start + (nxt - start) * (self.max_move_m / d)
@@ -259,6 +271,7 @@ class MockWorld:
         self._reset_requests: queue.SimpleQueue[tuple[threading.Event, list[np.ndarray]]]
         self._reset_requests = queue.SimpleQueue()
         self.resets = 0
+        self.reset_mark = 0
         self._reset_t = -math.inf  # servo readings sent before the last reset are not applied
         # the last state whose markers went to the marker source: (time, pose, actual joint angles)
         self._shown: tuple[float, np.ndarray, np.ndarray] = (0.0, world.state.pose.copy(),
@@ -401,6 +414,7 @@ class MockWorld:
         self._last = None  # the next reading sets the servos' shape, as at launch
         st = self.world.state
         self.markers.follow(*self._marker_path([(self._shown[0], st.pose.copy(), st.r.copy())]))
+        self.reset_mark = self.markers.mark()  # the markers are back at the start once this is reached
         self.resets += 1
         return np.asarray(st.pose.copy())
 

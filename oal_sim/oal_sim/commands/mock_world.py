@@ -207,9 +207,11 @@ def _start_reset_service(mock: MockWorld, arena_name: str) -> ResetService:
 
         x, y, h = mock.request_reset()
         t0 = time.monotonic()
-        while mock.markers.pending() and time.monotonic() - t0 < 10.0:  # the markers travel back
-            time.sleep(0.02)
+        while not mock.markers.reached(mock.reset_mark) and time.monotonic() - t0 < 8.0:
+            time.sleep(0.02)  # the markers travel back at their speed bound
+        back = (f"markers back in {time.monotonic() - t0:.2f} s" if mock.markers.reached(mock.reset_mark)
+                else "markers still on their way after 8 s")
         return (f"mock world reset to the start of arena {arena_name}: x={x:.4f} y={y:.4f} "
-                f"heading={h:.4f} (reset {mock.resets}, markers back in {time.monotonic() - t0:.2f} s)")
+                f"heading={h:.4f} (reset {mock.resets}, {back})")
 
     return ResetService(reset).start()

@@ -222,8 +222,8 @@ class RosStack(TypedNode):
         if not self.wait(self._reset.service_is_ready, 10.0):  # its node is there: so must the service be
             raise TrialError(f"{WORLD_RESET_SERVICE} not available within 10 s, though {WORLD_NODE} runs")
         future = self._reset.call_async(Trigger.Request())
-        if not self.wait(future.done, 10.0):
-            raise TrialError(f"{WORLD_RESET_SERVICE} did not answer within 10 s")
+        if not self.wait(future.done, 20.0):  # it answers once the markers are back (at most 8 s)
+            raise TrialError(f"{WORLD_RESET_SERVICE} did not answer within 20 s")
         res = future.result()
         if not res.success:
             raise TrialError(f"{WORLD_RESET_SERVICE} refused: {res.message}")
