@@ -114,6 +114,12 @@ class _DeadStack:
     def log(self, text):
         self.logged.append(text)
 
+    def reset_world(self):  # a lab stack: no simulated world to reset
+        return None
+
+    def start_pose(self, newer_than):  # and no mocap pose before the trial
+        return None
+
     def stream_problems(self, required, stale_s):
         if self.gait_state.state == "running":
             return ["driver: joint_states stopped 1.2 s ago (has ax12_driver died?)"]
