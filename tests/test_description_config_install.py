@@ -11,7 +11,6 @@ import json
 import logging
 import os
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -21,7 +20,6 @@ from support.ros import installed_executable, workspace_env
 
 ROOT = Path(__file__).resolve().parents[1]
 SOURCE = ROOT / "config"
-OAL = Path(sys.executable).with_name("oal")
 
 
 def _share() -> Path:
@@ -38,22 +36,25 @@ def test_every_installed_config_file_is_the_source_file():
             f"{installed} is a copy, not the source file: build with colcon --symlink-install (make ws)")
 
 
-def _installed_oal(*args: str) -> dict:
+def _installed_oal(env: dict[str, str], *args: str) -> dict:
     out = subprocess.run([str(installed_executable("oal_bringup", "oal")), *args], capture_output=True,
-                         text=True, env=workspace_env(), timeout=60, cwd="/")
+                         text=True, env=env, timeout=60, cwd="/")
     assert out.returncode == 0, out.stderr
     assert "differs from the source tree" not in out.stderr
     return json.loads(out.stdout)
 
 
-def test_installed_tools_read_the_source_robot_description_and_gait_libraries():
-    robot = _installed_oal("robot", "--json")
+def test_installed_tools_read_the_source_robot_description_and_gait_libraries(capsys):
+    from oal_bringup.cli import main as oal_main
+
+    env = workspace_env()  # as `source install/setup.bash` leaves it
+    robot = _installed_oal(env, "robot", "--json")
     assert os.path.samefile(robot["source"], SOURCE / "robot.yaml")
-    venv = subprocess.run([str(OAL), "gaits", "list", "--json"], capture_output=True, text=True, timeout=60)
-    assert venv.returncode == 0, venv.stderr
+    assert oal_main(["gaits", "list", "--json"]) == 0  # the venv's tool, in this process
+    venv = json.loads(capsys.readouterr().out)
     # the gait generator node looks gaits up in the same files as `oal gaits list` (and `oal templates
     # --export`, which writes config/gaits/optimized.yaml)
-    assert _installed_oal("gaits", "list", "--json") == json.loads(venv.stdout)
+    assert _installed_oal(env, "gaits", "list", "--json") == venv
 
 
 def _fake_workspace(tmp_path: Path, edit: bool) -> Path:
