@@ -224,7 +224,8 @@ class Stack(Protocol):
         ...
 
     def start_pose(self, newer_than: float) -> dict[str, Any] | None:
-        """The mocap's body pose (x, y, heading; world frame) measured after monotonic time ``newer_than``."""
+        """The mocap's body pose (x, y, heading; world frame) of a frame exposed after ``newer_than``
+        (time.time(), the ROS clock the bridge stamps with), None when none comes."""
         ...
 
 
@@ -281,11 +282,11 @@ def run_trial(plan: TrialPlan, stack: Stack, n: int, ask: Callable[[str], Any] =
     reset = stack.reset_world()  # a simulated robot goes back to the start as a real one is carried
     if reset is not None:
         stack.log(f"{tag}: {reset}")
-    placed = time.monotonic()
+    placed = time.time()  # a frame exposed after this shows the robot where it was placed
     stack.wait(lambda: False, plan.settle_s)  # hold the straight pose
     if plan.prompt:
         ask(f"trial {n}: place the robot at the start of arena {plan.arena!r}, then press Enter ")
-        placed = time.monotonic()
+        placed = time.time()
     _check_live(stack, plan, n)
     start = stack.start_pose(placed)
     name = bag_name(plan.date, plan.gait, plan.arena, n)

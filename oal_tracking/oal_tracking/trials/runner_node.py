@@ -96,7 +96,7 @@ class RosStack(TypedNode):
         self._set = self.create_client(SetParametersAtomically, f"/{GAIT_NODE}/set_parameters_atomically")
         self._reset = self.create_client(Trigger, WORLD_RESET_SERVICE)
         self._reset_present: bool | None = None  # looked for once, before the first trial
-        self._pose: tuple[float, dict[str, Any]] | None = None  # (monotonic receive time, pose)
+        self._pose: tuple[float, dict[str, Any]] | None = None  # (exposure stamp, s of the ROS clock; pose)
         self.create_subscription(PoseStamped, "mocap/body_pose", self._on_pose, qos_profile_sensor_data)
         self._executor = SingleThreadedExecutor(context=context)
         self._executor.add_node(self)
@@ -122,8 +122,9 @@ class RosStack(TypedNode):
         yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
         p = msg.pose.position
         if all(math.isfinite(v) for v in (p.x, p.y, yaw)):
-            self._pose = (time.monotonic(), {"x": round(p.x, 5), "y": round(p.y, 5), "heading": round(yaw, 5),
-                                             "frame": msg.header.frame_id, "source": "mocap/body_pose"})
+            stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+            self._pose = (stamp, {"x": round(p.x, 5), "y": round(p.y, 5), "heading": round(yaw, 5),
+                                  "frame": msg.header.frame_id, "source": "mocap/body_pose"})
 
     def _on_midline(self, msg: PointCloud2) -> None:
         self._last["mocap/midline"] = time.monotonic()
@@ -232,7 +233,8 @@ class RosStack(TypedNode):
         return str(res.message)
 
     def start_pose(self, newer_than: float) -> dict[str, Any] | None:
-        self.wait(lambda: self._pose is not None and self._pose[0] > newer_than, 1.0)
+        # the mocap's frames can reach us a second or two late on a busy machine: wait for one
+        self.wait(lambda: self._pose is not None and self._pose[0] > newer_than, 5.0)
         return None if self._pose is None or self._pose[0] <= newer_than else dict(self._pose[1])
 
     def set_gait_parameters(self, values: dict[str, Any]) -> None:
