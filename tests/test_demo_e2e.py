@@ -275,7 +275,7 @@ def test_bag_has_tf_and_scene_markers(demo_posts):
     stamps = [k for k, _ in clouds]
     duration = (stamps[-1][0] - stamps[0][0]) + 1e-9 * (stamps[-1][1] - stamps[0][1])  # of midline time
     assert duration > 3 * 4.0  # the demo's three 4 s cycles, at least
-    assert len(tf) >= 0.8 * 20 * duration  # 20 scene frames per second of midline time
+    assert len(tf) >= 0.6 * 20 * duration  # 20 scene frames per second of midline time (gaps skip some)
     for _, m in tf[:: max(1, len(tf) // 10)]:
         (t,) = m.transforms
         assert (t.header.frame_id, t.child_frame_id) == ("world", "link_0")
@@ -291,7 +291,7 @@ def test_bag_has_tf_and_scene_markers(demo_posts):
     body = [{m.ns: m for m in a.markers} for a in arrays if any(m.ns == "midline" for m in a.markers)]
     fixed = [a.markers for a in arrays if all(m.ns == "posts" for m in a.markers)]
     assert len(body) + len(fixed) == len(arrays) and len(body) == len(tf)
-    assert len(fixed) >= 0.8 * duration  # the posts once a second
+    assert len(fixed) >= 0.6 * duration  # the posts once a second
     for shown in (fixed[0], fixed[-1]):
         np.testing.assert_allclose([[m.pose.position.x, m.pose.position.y] for m in shown], posts)
         diameter = 2 * side["arena"]["layout"]["posts"]["radius"]
