@@ -20,6 +20,8 @@
 
   <!-- pip-only (no rosdep key known; Debian and Ubuntu do not package it): clarabel, the conic
        solver of the quasi-static step. Install it with requirements-robot.txt. -->
+  <!-- pip-only (no rosdep key known): mujoco-core, MuJoCo's physics and Python bindings, the
+       dynamic engine (oal_sim.mujoco_world). Install it with requirements-robot.txt. -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -54,6 +54,7 @@ PIP_ONLY = {
     "natnetsdk": "natnetsdk",
     "clarabel": "clarabel",
     "cvxpy": "cvxpy",
+    "mujoco": "mujoco-core",
 }
 
 

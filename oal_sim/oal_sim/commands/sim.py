@@ -35,7 +35,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="joint model: ax12a = robot.yaml's servos (torque limit, compliance, speed; default), "
         "rigid = the same torque limit without compliance, stiff = the prescribed shape",
     )
-    p.add_argument("--compliance", type=float, default=None, help="contact compliance in m/N (default 1e-5)")
+    p.add_argument("--compliance", type=float, default=None,
+                   help="contact compliance in m/N (default 1e-5; quasistatic engine)")
+    p.add_argument("--engine", default="quasistatic",
+                   help="quasistatic (no inertia, oal_sim.world; default) or mujoco (the dynamic engine, "
+                        "oal_sim.mujoco_world: mass, inertia, AX-12A servos; docs/mujoco.md)")
     p.add_argument("--seed", type=int, help="random arena seed (default: the file's)")
     p.add_argument("--cycles", type=int, default=3, help="gait cycles after the ramp (default 3)")
     p.add_argument("--period", type=float, default=4.0, help="gait period in s (default 4)")
@@ -85,10 +89,16 @@ def run(args: argparse.Namespace) -> int:
     from oal_description.robot import load_robot
     from oal_gait.gaits.library import GaitLibraryError, check_gait_for_robot, find_gait
     from oal_gait.mechanics.rft import CoulombFriction, ground_from_name
+    from oal_sim.engines import EngineError, check_engine_args
     from oal_sim.plots import animate_trial, plot_timeseries, plot_trial
     from oal_sim.post_at import PostAtError, contact_phase, parse_post_at, post_at_arena
     from oal_sim.world import DEFAULT_COMPLIANCE_M_PER_N, ShapeDrive, World, WorldError, simulate_gait
 
+    try:
+        check_engine_args(args.engine, ground=args.ground, servo=args.servo, compliance=args.compliance,
+                          drag_ratio=args.drag_ratio)
+    except EngineError as exc:
+        raise SystemExit(f"oal sim: {exc}") from None
     for name in ("period", "amplitude_scale", "mocap_hz"):
         _positive("--" + name.replace("_", "-"), getattr(args, name))
     for name in ("drag_ratio", "post_radius"):
@@ -132,22 +142,35 @@ def run(args: argparse.Namespace) -> int:
     compliance = DEFAULT_COMPLIANCE_M_PER_N if args.compliance is None else args.compliance
     try:
         r0 = drive.angles(np.array((-ramp if ramp > 0 else 0.0) + phase * args.period))
-        world = World(robot, arena, ground, r0=r0, servo=args.servo, compliance_m_per_n=compliance)
-        t0 = time.perf_counter()
-        rec = simulate_gait(world, drive, args.cycles, args.steps_per_cycle, args.mocap_hz, start_phase=phase)
+        if args.engine == "mujoco":
+            from oal_sim.mujoco_world import MujocoWorld, simulate_gait_mujoco
+
+            mjw = MujocoWorld(robot, arena, r0=r0)
+            (out / "model.xml").write_text(mjw.xml)  # the calibrated MJCF, for MuJoCo's own tools
+            lengths = mjw.chain.link_lengths
+            t0 = time.perf_counter()
+            rec = simulate_gait_mujoco(mjw, drive, args.cycles, args.steps_per_cycle, args.mocap_hz,
+                                       start_phase=phase)
+        else:
+            world = World(robot, arena, ground, r0=r0, servo=args.servo, compliance_m_per_n=compliance)
+            lengths = world.chain.link_lengths
+            t0 = time.perf_counter()
+            rec = simulate_gait(world, drive, args.cycles, args.steps_per_cycle, args.mocap_hz,
+                                start_phase=phase)
         wall = time.perf_counter() - t0
     except WorldError as exc:
         raise SystemExit(f"oal sim: {exc}") from None
     bl = robot.body_length_m
     summary = {
         "gait": gait.name,
+        "engine": args.engine,
         "arena": arena.name,
         "seed": arena.seed,
         "ground": args.ground,
         "mu_t": float(ground.coefficients[0]),
         "mu_n": float(ground.coefficients[1]),
         "servo": args.servo,
-        "contact_compliance_m_per_n": compliance,
+        "contact_compliance_m_per_n": compliance if args.engine == "quasistatic" else None,
         "post_at": args.post_at,
         "start_phase": phase,
         "mass_kg": robot.mass_kg,
@@ -215,8 +238,7 @@ def run(args: argparse.Namespace) -> int:
         for k, tm in enumerate(rec.marker_t):
             for i, (x, y) in enumerate(rec.markers[k]):
                 w.writerow([f"{tm:.6f}", i, f"{x:.6f}", f"{y:.6f}"])
-    title = f"{gait.name} in {arena.name}"
-    lengths = world.chain.link_lengths
+    title = f"{gait.name} in {arena.name}" + (" (MuJoCo)" if args.engine == "mujoco" else "")
     plot_trial(rec, arena, lengths, robot.width_m, out / "trial.png", title)
     plot_timeseries(rec, bl, out / "timeseries.png", title)
     if not args.no_animation:
@@ -244,6 +266,7 @@ def run(args: argparse.Namespace) -> int:
         )
         print(
             f"wrote {out}/ (body.csv, links.csv, contacts.csv, markers.csv, arena.yaml, summary.json, "
-            f"trial.png, timeseries.png{'' if args.no_animation else ', trial.gif'})"
+            + ("model.xml, " if args.engine == "mujoco" else "")
+            + f"trial.png, timeseries.png{'' if args.no_animation else ', trial.gif'})"
         )
     return 0
