@@ -292,6 +292,7 @@ def test_every_parameter_has_a_description():
         "amplitude_scale",
         "ramp_s",
         "start_on_launch",
+        "allow_below_min_period",
         "joint_limit_rad",
     }
     assert DEFAULTS["rate_hz"] == 50.0

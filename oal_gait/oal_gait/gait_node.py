@@ -96,6 +96,8 @@ class GaitGenerator(node_shell.ShellNode):
             f"{s.cycles or 'unlimited'} cycles, {s.rate_hz:g} Hz, amplitude_scale {s.amplitude_scale:g}, "
             f"peak {float(np.max(s.peak_rad)):.3f} rad of limit {float(np.min(s.limits_rad)):.3f} rad"
         )
+        if s.period_warning:
+            self.get_logger().warning(s.period_warning)
 
     def start(self) -> None:
         if self._settings.start_on_launch:
@@ -119,6 +121,8 @@ class GaitGenerator(node_shell.ShellNode):
         except SettingsError as exc:
             self.get_logger().warning(f"rejected parameter change {overrides}: {exc}")
             return SetParametersResult(successful=False, reason=str(exc))
+        if self._pending.period_warning:
+            self.get_logger().warning(self._pending.period_warning)
         return SetParametersResult(successful=True)
 
     def _apply_parameters(self, params: Sequence[Parameter]) -> None:

@@ -28,7 +28,7 @@ import time
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO
+from typing import IO, TYPE_CHECKING
 
 import numpy as np
 
@@ -36,6 +36,9 @@ from oal_description.robot import Robot
 from oal_driver.protocol.units import ticks_to_rad
 from oal_sim.lcp import ContactSolveError
 from oal_sim.world import StepResult, World, WorldError
+
+if TYPE_CHECKING:
+    from oal_sim.mujoco_world import MujocoStepper
 
 
 class MockWorldError(RuntimeError):
@@ -225,7 +228,7 @@ class MarkerPlayback(LatestMarkers):
 class MockWorld:
     """Steps the world from servo readings and keeps the marker source current."""
 
-    def __init__(self, robot: Robot, world: World, markers: LatestMarkers,
+    def __init__(self, robot: Robot, world: World | MujocoStepper, markers: LatestMarkers,
                  truth_csv: IO[str] | None = None, max_step_s: float = 0.05, hold_start_shape: bool = False,
                  loads: ServoLoadSender | None = None, piece_m: float = 0.002) -> None:
         self.robot = robot

@@ -24,7 +24,7 @@ from oal_description.chain import world_frame_pose
 from oal_description.mjcf import MjcfOptions, link_of_body, robot_mjcf, servo
 from oal_description.robot import Robot
 from oal_description.urdf import link_boxes
-from oal_sim.world import ShapeDrive, TrialRecord, World, WorldError
+from oal_sim.world import ShapeDrive, StepResult, TrialRecord, World, WorldError, WorldState
 
 
 @dataclass(frozen=True)
@@ -329,3 +329,75 @@ def simulate_gait_mujoco(
 def options_with(base: MjcfOptions | None = None, **changes: object) -> MjcfOptions:
     """MjcfOptions with some fields changed (benchmarks and tests)."""
     return replace(base or MjcfOptions(), **changes)  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True)
+class _NotStiff:
+    stiff: bool = False
+
+
+class MujocoStepper:
+    """The MuJoCo world behind the quasi-static world's stepping interface (the mock world's).
+
+    ``step(r_mid, rdot, h, r_start=...)`` runs the physics steps of h seconds with the servo set
+    points moving linearly from r_start at rdot (the mock bus's servo positions), and returns a
+    :class:`oal_sim.world.StepResult` at the end (contacts are the geometry's candidates, each with
+    the MuJoCo normal force on its link and obstacle).
+    """
+
+    def __init__(self, world: MujocoWorld) -> None:
+        self.mj = world
+        self.servo = _NotStiff()
+        self.physics_steps = 0
+
+    @property
+    def state(self) -> WorldState:
+        w = self.mj
+        return WorldState(t=float(w.data.time), pose=w.pose, r=w.r, setpoint=np.array(w.data.ctrl))
+
+    @state.setter
+    def state(self, st: WorldState) -> None:
+        self.mj.set_state(st.pose, st.r)
+
+    def set_shape(self, r: np.ndarray) -> None:
+        """Put the body in shape r at rest where it is, servos holding r."""
+        self.mj.set_state(self.mj.pose, r)
+
+    def markers(self) -> np.ndarray:
+        self.mj.sync_geometry()
+        return self.mj.geometry.markers()
+
+    def markers_at(self, r: np.ndarray, poses: np.ndarray) -> np.ndarray:
+        return self.mj.geometry.markers_at(r, poses)
+
+    def step(self, r_mid: np.ndarray, rdot: np.ndarray, h: float, r_start: np.ndarray | None = None,
+             **_: object) -> StepResult:
+        w = self.mj
+        ts = w.options.timestep_s
+        n = max(1, round(h / ts))
+        w.model.opt.timestep = h / n
+        start = np.asarray(r_mid, dtype=float) - 0.5 * h * np.asarray(rdot) if r_start is None else r_start
+        limit = w.servo.torque_limit_nm * (1 - 1e-9)
+        peak = np.zeros(len(start))
+        for i in range(n):
+            w.step(start + (i + 0.5) * (h / n) * np.asarray(rdot))
+            peak = np.maximum(peak, np.abs(w.data.actuator_force))
+        self.physics_steps += n
+        if not np.all(np.isfinite(w.data.qpos)):
+            raise WorldError(f"mujoco: the simulation diverged at t = {w.data.time:.3f} s")
+        w.sync_geometry()
+        geo = w.geometry
+        cs = geo.contacts()
+        force = np.zeros(len(cs))
+        c = w.obstacle_contacts()
+        for link, kind, obst, f in zip(c["link"] - 1, c["kind"], c["obstacle"], c["force"], strict=True):
+            hit = np.flatnonzero((cs.link_index == link) & (cs.kind == kind) & (cs.obstacle == obst))
+            if hit.size:
+                force[hit[np.argmin(cs.gap[hit])]] += f
+        return StepResult(
+            t=float(w.data.time), pose=w.pose, xi=np.zeros(3), r=w.r, rdot=w.rdot,
+            command=np.array(w.data.ctrl), contacts=cs, force=force, active=force > 0,
+            ground_power=w.ground_power(), contact_power=0.0,
+            min_gap=float(cs.gap.min()) if len(cs) else math.inf, solver="mujoco",
+            joint_torque_nm=w.joint_torque(), yielding=peak >= limit,
+        )

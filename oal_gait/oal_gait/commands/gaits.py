@@ -64,6 +64,9 @@ def _gait_info(g: Gait) -> dict[str, Any]:
         info["shape"] = {"table": {"space": shape.space, "n_samples": len(shape.samples)}}
     if g.prediction is not None:
         info["prediction"] = g.prediction
+    # the measured validity of the quasi-static prediction (issue 22); null when not measured
+    info["min_period_s"] = g.min_period_s
+    info["validity"] = g.validity
     return info
 
 
@@ -127,6 +130,10 @@ def run_show(args: argparse.Namespace) -> int:
             f"predicted per cycle ({pr['method']}): forward {pr['forward_bl']:+.4f} BL, lateral "
             f"{pr['lateral_bl']:+.4f} BL, turn {pr['turn_rad']:+.3f} rad"
         )
+    if gait.validity is not None:
+        v = gait.validity
+        mp = "no tested period" if v["min_period_s"] is None else f"{v['min_period_s']:g} s"
+        print(f"quasi-static motion valid from a period of {mp} ({v['table']}: {v['command']})")
     print("phase  " + " ".join(f"{n:>8}" for n in robot.yaw_joint_names))
     for p, row in zip(phase, angles, strict=True):
         print(f"{p:5.3f}  " + " ".join(f"{x:8.4f}" for x in row))

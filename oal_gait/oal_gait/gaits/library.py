@@ -49,6 +49,10 @@ _PREDICTION_KEYS = (
     "model",
 )
 _PREDICTION_REQUIRED = ("method", "forward_bl", "lateral_bl", "turn_rad", "model")
+#: Optional measured validity of the quasi-static prediction (issue 22, `oal validity --write`): the
+#: shortest period (s) at which MuJoCo agrees with the quasi-static engine (None: no tested period),
+#: the table that decided it and the command that made the table.
+_VALIDITY_KEYS = ("min_period_s", "table", "command")
 _SOURCE_KEYS = ("kind", "detail")
 _TABLE_KEYS = ("space", "samples")
 
@@ -113,6 +117,12 @@ class Gait:
     library: str = ""
     file: Path | None = None
     prediction: dict[str, Any] | None = None
+    validity: dict[str, Any] | None = None
+
+    @property
+    def min_period_s(self) -> float | None:
+        """The shortest period (s) at which the gait's quasi-static motion is measured to hold (None: not)."""
+        return None if self.validity is None else self.validity["min_period_s"]
 
     def where(self) -> str:
         return f"{self.file or '<memory>'}: gait {self.name!r}"
@@ -299,7 +309,7 @@ def parse_gait(raw: Any, where: str, library: str = "", file: Path | None = None
     """Validate one gait mapping (as read from YAML)."""
     if isinstance(raw, Mapping) and isinstance(raw.get("name"), str):
         where = f"{where} ({raw['name']!r})"
-    d = _keys(raw, (*_GAIT_KEYS, "prediction"), _GAIT_KEYS, where)
+    d = _keys(raw, (*_GAIT_KEYS, "prediction", "validity"), _GAIT_KEYS, where)
     name = _string(d["name"], f"{where}.name")
     if not NAME_RE.match(name):
         raise GaitLibraryError(f"{where}.name: {name!r} must match [a-z0-9_]+")
@@ -330,6 +340,7 @@ def parse_gait(raw: Any, where: str, library: str = "", file: Path | None = None
     else:
         shape = _parse_table(shape_raw["table"], n, f"{where}: shape.table")
     prediction = None if "prediction" not in d else _parse_prediction(d["prediction"], f"{where}: prediction")
+    validity = None if "validity" not in d else _parse_validity(d["validity"], f"{where}: validity")
     return Gait(
         name=name,
         description=description,
@@ -340,7 +351,19 @@ def parse_gait(raw: Any, where: str, library: str = "", file: Path | None = None
         library=library,
         file=file,
         prediction=prediction,
+        validity=validity,
     )
+
+
+def _parse_validity(raw: Any, where: str) -> dict[str, Any]:
+    d = _keys(raw, _VALIDITY_KEYS, _VALIDITY_KEYS, where)
+    mp = d["min_period_s"]
+    if mp is not None:
+        mp = _number(mp, f"{where}.min_period_s")
+        if not mp > 0:
+            raise GaitLibraryError(f"{where}.min_period_s: a period in s > 0 (or null), got {mp!r}")
+    return {"min_period_s": mp, "table": _string(d["table"], f"{where}.table"),
+            "command": _string(d["command"], f"{where}.command")}
 
 
 def _parse_prediction(raw: Any, where: str) -> dict[str, Any]:

@@ -14,6 +14,7 @@ import numpy as np
 
 from oal_description.params import ROBOT_FILE, Param, ParameterError, ParamTable
 from oal_gait.gaits.library import Gait, GaitCatalog, GaitEvaluator, GaitLibraryError, check_gait_for_robot
+from oal_gait.gaits.min_period import BelowMinPeriodError, check_period
 from oal_gait.gaits.state_codec import IDLE, RAMP_IN, RAMP_OUT, RUNNING, GaitState
 
 MAX_RATE_HZ = 1000.0
@@ -407,6 +408,14 @@ PARAMETERS = ParamTable(
             read_only=False,
         ),
         Param(
+            "allow_below_min_period",
+            "bool",
+            False,
+            "Run a period below the gait's measured min_period_s (issue 22: there the quasi-static "
+            "prediction does not hold; `oal gaits show NAME`); refused unless true, warned when true.",
+            read_only=False,
+        ),
+        Param(
             "joint_limit_rad",
             "float",
             0.0,
@@ -441,6 +450,7 @@ class GeneratorSettings:
     start_on_launch: bool
     limits_rad: np.ndarray
     peak_rad: np.ndarray  # exact peak |angle| per joint of the scaled gait
+    period_warning: str | None = None  # the period is below the gait's min_period_s (allowed)
 
     def motion(self) -> Motion:
         return Motion.make(self.gait, self.period_s, self.amplitude_scale, self.evaluator)
@@ -492,6 +502,10 @@ def settings_from_parameters(
         peak = check_gait_for_robot(gait, tuple(joint_names), limits, scale, evaluator)
     except GaitLibraryError as exc:
         raise SettingsError(str(exc)) from None
+    try:
+        period_warning = check_period(gait, period, v["allow_below_min_period"])
+    except BelowMinPeriodError as exc:
+        raise SettingsError(str(exc)) from None
     return GeneratorSettings(
         gait=gait,
         evaluator=evaluator,
@@ -504,4 +518,5 @@ def settings_from_parameters(
         start_on_launch=v["start_on_launch"],
         limits_rad=limits,
         peak_rad=peak,
+        period_warning=period_warning,
     )

@@ -8,6 +8,8 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from types import FrameType
 
+    from oal_sim.mujoco_world import MujocoStepper
+
 DESCRIPTION = ("Follow the mock bus's servo positions (its --state-udp stream), move the simulated "
                "body among the arena's obstacles, and serve its eight midline markers to the mocap "
                "bridge through an embedded NatNet server. Runs until SIGINT/SIGTERM.")
@@ -62,6 +64,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--seed", type=_optional_int, default=None, help="seed for a random arena ('' = the file's)"
     )
     p.add_argument("--ground", choices=("coulomb", "viscous"), default="coulomb", help="ground model")
+    p.add_argument("--engine", default="quasistatic",
+                   help="quasistatic (default) or mujoco (the dynamic engine, docs/mujoco.md: mass, inertia, "
+                        "servo dynamics; AX-12A servos and Coulomb ground only)")
     p.add_argument(
         "--command-port",
         type=int,
@@ -103,6 +108,7 @@ def run(args: argparse.Namespace) -> int:
 
     from oal_description.arena import load_arena
     from oal_description.robot import load_robot
+    from oal_sim.engines import EngineError, check_engine_args
     from oal_sim.mock_world import (
         MarkerPlayback,
         MockWorld,
@@ -113,6 +119,10 @@ def run(args: argparse.Namespace) -> int:
     from oal_sim.world import World
     from oal_tracking.natnet.sim import NatNetServer, ServerConfig
 
+    try:
+        check_engine_args(args.engine, ground=args.ground, servo=args.servo)
+    except EngineError as exc:
+        raise SystemExit(f"oal mock-world: {exc}") from None
     robot = load_robot()
     r0 = None
     if args.post_at:
@@ -133,7 +143,13 @@ def run(args: argparse.Namespace) -> int:
     if args.arena_json:
         with open(args.arena_json, "w") as fh:
             json.dump(arena.to_dict(), fh, indent=2)
-    world = World(robot, arena, args.ground, r0=r0, servo=args.servo)
+    world: World | MujocoStepper
+    if args.engine == "mujoco":
+        from oal_sim.mujoco_world import MujocoStepper, MujocoWorld
+
+        world = MujocoStepper(MujocoWorld(robot, arena, r0=r0))
+    else:
+        world = World(robot, arena, args.ground, r0=r0, servo=args.servo)
     if not (args.max_marker_speed > 0 and args.rate > 0):
         raise SystemExit("oal mock-world: --max-marker-speed and --rate must be > 0")
     markers = MarkerPlayback(world.markers(), args.marker_height, args.max_marker_speed / args.rate)
@@ -159,7 +175,8 @@ def run(args: argparse.Namespace) -> int:
     server.start()
     print(
         f"mock world ready: arena {arena.name} ({len(arena.posts)} posts, {len(arena.walls)} walls), "
-        f"ground {args.ground}, NatNet {args.version} on command port {server.command_port}, "
+        f"ground {args.ground}, engine {args.engine}, NatNet {args.version} on command port "
+        f"{server.command_port}, "
         f"servo state on udp {listener.port}",
         flush=True,
     )
@@ -180,7 +197,8 @@ def run(args: argparse.Namespace) -> int:
         f"{markers.behind_frames} frames, at most {markers.max_lag_s * 1000:.0f} ms"
         + (
             f"; {loads.sent} load datagrams, max |joint torque| {mock.max_torque_nm:.3f} N m" if loads else ""
-        ),
+        )
+        + (f"; {world.physics_steps} MuJoCo steps" if not isinstance(world, World) else ""),
         flush=True,
     )
     return 0
