@@ -144,3 +144,11 @@ def test_bad_engine_input_is_one_clear_error():
         check_engine_args("mujoco", servo="stiff")
     with pytest.raises(MjcfError, match="spheres_per_link"):
         robot_mjcf(load_robot(), options=MjcfOptions(spheres_per_link=0))
+
+
+def test_oal_sim_refuses_an_unknown_engine_in_one_line(tmp_path):
+    from oal_bringup.cli import main as oal_main
+
+    with pytest.raises(SystemExit, match="oal sim: unknown engine 'bullet'; allowed: quasistatic, mujoco"):
+        oal_main(["sim", "--gait", "travelling_wave", "--arena", "free", "--engine", "bullet",
+                  "--out", str(tmp_path)])

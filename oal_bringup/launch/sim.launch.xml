@@ -11,6 +11,7 @@
   <arg name="arena" default="sparse_posts" description="arena name (config/arenas) or file"/>
   <arg name="seed" default="" description="seed of a random arena ('' = the file's)"/>
   <arg name="ground" default="coulomb" description="ground model: coulomb | viscous"/>
+  <arg name="engine" default="quasistatic" description="mock world's physics: quasistatic | mujoco (dynamics, docs/mujoco.md)"/>
   <arg name="tty" default="/tmp/oal_mockbus" description="path of the mock bus's pty link (the driver's port)"/>
   <arg name="state_port" default="47011" description="loopback UDP port of the servo state, mock bus to mock world"/>
   <arg name="load_port" default="47012"
@@ -30,7 +31,7 @@
     <node pkg="oal_driver" exec="mockbus" name="mockbus" output="log"
           args="--ids 1-11 --link $(var tty) --state-udp $(var state_port) --load-udp=$(var load_port)"/>
     <node pkg="oal_sim" exec="mock_world" name="mock_world" output="log"
-          args="--state-udp $(var state_port) --arena $(var arena) --seed=$(var seed) --ground $(var ground)
+          args="--state-udp $(var state_port) --arena $(var arena) --seed=$(var seed) --ground $(var ground) --engine $(var engine)
                 --command-port $(var natnet_port) --version $(var natnet_version) --rate $(var mocap_rate_hz)
                 --truth-csv=$(var truth_csv) --arena-json=$(var arena_json) --bus-load-udp=$(var load_port)"/>
   </group>

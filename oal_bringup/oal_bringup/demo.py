@@ -34,7 +34,10 @@ from oal_bringup.launch_xml import LaunchError, NodeLaunch, PackageIndex, load_l
 from oal_bringup.supervisor import Supervisor
 from oal_description.arena import load_arena
 from oal_description.robot import load_robot
-from oal_gait.gaits.library import find_gait
+from oal_gait.gaits.library import GaitLibraryError, find_gait
+from oal_gait.gaits.min_period import default_period
+from oal_sim.engines import EngineError, check_engine
+from oal_sim.engines import run_trial as run_engine_trial
 from oal_sim.world import ShapeDrive, World, simulate_gait
 from oal_tracking.natnet.sim import free_udp_port
 from oal_tracking.trials.analysis import analyze
@@ -54,7 +57,9 @@ class DemoConfig:
     gait: str = "head_contact_left_ellipse"
     arena: str = "sparse_posts"
     cycles: int = 3
-    period_s: float = 4.0
+    #: None: the gait's valid period (oal_gait.gaits.min_period.default_period: its measured
+    #: min_period_s, at least 4 s), at which the quasi-static prediction holds in dynamics
+    period_s: float | None = None
     ramp_s: float = 1.0
     seed: int | None = None
     ground: str = "coulomb"
@@ -64,14 +69,32 @@ class DemoConfig:
     out_dir: Path = Path("out/demo")
     run_name: str | None = None
     analyze: bool = True
+    engine: str = "quasistatic"  # the mock world's physics: quasistatic | mujoco
+    allow_below_min_period: bool = False  # the gait generator's override (a period below min_period_s)
+
+    def period(self) -> tuple[float, str]:
+        """The gait period (s) and where it comes from."""
+        if self.period_s is not None:
+            return self.period_s, f"period {self.period_s:g} s (given)"
+        try:
+            return default_period(find_gait(self.gait))
+        except GaitLibraryError as exc:
+            raise DemoError(str(exc)) from None
 
     def check(self) -> None:
         if self.cycles < 1:
             raise DemoError(f"cycles must be >= 1, got {self.cycles}")
-        for name in ("period_s", "gait_rate_hz", "mocap_rate_hz"):
+        try:
+            check_engine(self.engine)
+        except EngineError as exc:
+            raise DemoError(str(exc)) from None
+        for name in ("gait_rate_hz", "mocap_rate_hz"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise DemoError(f"{name} must be a finite number > 0, got {value}")
+        period = self.period()[0]
+        if not (math.isfinite(period) and period > 0):
+            raise DemoError(f"period_s must be a finite number > 0, got {period}")
         if not (math.isfinite(self.ramp_s) and self.ramp_s >= 0):
             raise DemoError(f"ramp_s must be >= 0, got {self.ramp_s}")
 
@@ -106,11 +129,13 @@ def _sim_nodes(cfg: DemoConfig, env: dict[str, str], run_dir: Path, tty: Path, s
     is written into the run directory, as a lab experiment's is in config/params)."""
     params = run_dir / "experiment.yaml"
     params.write_text(yaml.safe_dump({"gait_generator": {"ros__parameters": {
-        "gait": cfg.gait, "period_s": cfg.period_s, "cycles": cfg.cycles, "ramp_s": cfg.ramp_s,
-        "rate_hz": cfg.gait_rate_hz, "start_on_launch": False}}}, sort_keys=False))
+        "gait": cfg.gait, "period_s": cfg.period()[0], "cycles": cfg.cycles, "ramp_s": cfg.ramp_s,
+        "rate_hz": cfg.gait_rate_hz, "start_on_launch": False,
+        "allow_below_min_period": cfg.allow_below_min_period}}}, sort_keys=False))
     arguments = {
         "params": str(params), "arena": cfg.arena, "seed": "" if cfg.seed is None else str(cfg.seed),
-        "ground": cfg.ground, "tty": str(tty), "state_port": str(state_port), "natnet_port": str(natnet_port),
+        "ground": cfg.ground, "engine": cfg.engine, "tty": str(tty), "state_port": str(state_port),
+        "natnet_port": str(natnet_port),
         "natnet_version": cfg.natnet_version, "mocap_rate_hz": str(cfg.mocap_rate_hz),
         "truth_csv": str(truth_csv), "arena_json": str(arena_file), "record": "false",
         # joint torques in N m need the dry-friction force scale: no load feedback on viscous ground
@@ -126,6 +151,7 @@ def _sim_nodes(cfg: DemoConfig, env: dict[str, str], run_dir: Path, tty: Path, s
 def run_demo(cfg: DemoConfig, log: Any = print) -> DemoResult:
     """Run one complete simulated trial through every node; returns where everything is."""
     cfg.check()
+    log(f"{cfg.gait}: {cfg.period()[1]}; mock world engine {cfg.engine}")
     t_start = time.monotonic()
     stamp = time.strftime("%Y%m%d_%H%M%S", time.gmtime())
     name = cfg.run_name or f"{stamp}_{cfg.gait}_{cfg.arena}"
@@ -193,7 +219,8 @@ class _SupervisedStack:
 def _run_trial(cfg: DemoConfig, sup: Supervisor, bags: Path, arena_file: Path, log: Any) -> Path:
     """One trial by the lab protocol (oal trial's runner): record, run the cycles, stop."""
     plan = TrialPlan(gait=cfg.gait, output_dir=bags, arena=cfg.arena, cycles=cfg.cycles, repeats=1,
-                     parameters={"period_s": cfg.period_s, "ramp_s": cfg.ramp_s, "rate_hz": cfg.gait_rate_hz})
+                     parameters={"period_s": cfg.period()[0], "ramp_s": cfg.ramp_s,
+                                 "rate_hz": cfg.gait_rate_hz})
     recorder = [str(rosenv.installed_executable("oal_tracking", "trial_recorder"))]
     context = rclpy.context.Context()
     rclpy.init(context=context)
@@ -212,12 +239,16 @@ def _run_trial(cfg: DemoConfig, sup: Supervisor, bags: Path, arena_file: Path, l
 
 
 def free_ground_reference(cfg: DemoConfig, arena: str = "free") -> dict[str, Any]:
-    """The same gait (period, ramp, cycles) simulated in batch in ``arena`` (default free ground)."""
+    """The same gait (period, ramp, cycles) simulated in batch in ``arena`` (default free ground), on
+    the demo's engine."""
     robot = load_robot()
-    drive = ShapeDrive(find_gait(cfg.gait).evaluator(), cfg.period_s, 1.0, cfg.ramp_s)
-    world = World(robot, load_arena(arena, robot, seed=cfg.seed), cfg.ground,
-                  r0=drive.angles(np.array(-cfg.ramp_s)))
-    rec = simulate_gait(world, drive, cfg.cycles, exact_clearance=False)
+    drive = ShapeDrive(find_gait(cfg.gait).evaluator(), cfg.period()[0], 1.0, cfg.ramp_s)
+    a = load_arena(arena, robot, seed=cfg.seed)
+    if cfg.engine == "mujoco":
+        rec = run_engine_trial("mujoco", robot, a, drive, cfg.cycles, exact_clearance=False)
+    else:
+        world = World(robot, a, cfg.ground, r0=drive.angles(np.array(-cfg.ramp_s)))
+        rec = simulate_gait(world, drive, cfg.cycles, exact_clearance=False)
     s = rec.summary(robot.body_length_m)
     return {
         "arena": arena,

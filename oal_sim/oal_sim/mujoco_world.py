@@ -78,6 +78,7 @@ class MujocoWorld:
                 self._geom_kind[g] = {"post": 0, "wall": 1, "capsule": 2, "foot": 3}[kind]
                 self._geom_index[g] = int(idx)
         self._geom_link = np.array([link_of_body(int(m.geom_bodyid[g]) - 1) for g in range(ng)])
+        self._pose_cache: tuple[np.ndarray, np.ndarray] | None = None
         pose = np.asarray(arena.start_pose if start_pose is None else start_pose, dtype=float)
         r = np.zeros(len(self._yaw_q)) if r0 is None else np.asarray(r0, dtype=float)
         self.set_state(pose, r)
@@ -159,9 +160,13 @@ class MujocoWorld:
 
     @property
     def pose(self) -> np.ndarray:
-        """World pose (x, y, heading) of the body frame."""
-        head = np.array(self.data.qpos[self._root])
-        return np.asarray(world_frame_pose(self.chain, self.r, head, "head", self.frame))
+        """World pose (x, y, heading) of the body frame (computed once per state)."""
+        q = np.array(self.data.qpos)
+        if self._pose_cache is None or not np.array_equal(self._pose_cache[0], q):
+            head = q[self._root]
+            pose = np.asarray(world_frame_pose(self.chain, q[self._yaw_q], head, "head", self.frame))
+            self._pose_cache = (q, pose)
+        return self._pose_cache[1].copy()
 
     def joint_torque(self) -> np.ndarray:
         """The servos' output torque (N m): the position loop's (limited) minus the motor's back-EMF drag."""

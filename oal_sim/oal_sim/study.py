@@ -18,6 +18,7 @@ import numpy as np
 from oal_description.arena import load_arena
 from oal_description.robot import load_robot
 from oal_gait.gaits.library import find_gait
+from oal_gait.gaits.min_period import default_period
 from oal_sim.bootstrap import RESAMPLES, Summary, interval_overlaps, paired_difference, summarize
 from oal_sim.cluster import map_ordered
 from oal_sim.lcp import ContactSolveError
@@ -72,7 +73,9 @@ class Settings:
     """How each trial is run (the paper's protocol where it has one) and how many processes."""
 
     cycles: int = 3
-    period_s: float = 4.0
+    #: None: each gait at its valid period (oal_gait.gaits.min_period.default_period: its measured
+    #: min_period_s, at least 4 s); the quasi-static motion itself does not depend on it
+    period_s: float | None = None
     steps_per_cycle: int = 100
     ground: str = "coulomb"
     jobs: int = field(default_factory=lambda: os.cpu_count() or 1)
@@ -136,8 +139,10 @@ def _run_trial(spec: TrialSpec, settings: Settings) -> dict[str, Any]:
     arena = load_arena(spec.arena, robot, seed=spec.arena_seed)
     x, y, h = arena.start_pose
     start = (x, y + spec.start_offset[0] * robot.body_length_m, h + spec.start_offset[1])
-    gait = PhaseShifted(find_gait(spec.gait).evaluator(), spec.start_phase)
-    drive = ShapeDrive(gait, settings.period_s, 1.0, 0.5 * settings.period_s)
+    g = find_gait(spec.gait)
+    period = settings.period_s if settings.period_s is not None else default_period(g)[0]
+    gait = PhaseShifted(g.evaluator(), spec.start_phase)
+    drive = ShapeDrive(gait, period, 1.0, 0.5 * period)
     world = World(robot, arena, settings.ground, start_pose=start)
     rec = simulate_gait(world, drive, settings.cycles, settings.steps_per_cycle, exact_clearance=False)
     out = rec.summary(robot.body_length_m)

@@ -21,7 +21,13 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "--arena", default="sparse_posts", help="arena name from config/arenas (default: %(default)s)"
     )
     p.add_argument("--cycles", type=int, default=3, help="gait cycles (default: %(default)s)")
-    p.add_argument("--period", type=float, default=4.0, help="gait period, s (default: %(default)s)")
+    p.add_argument("--period", type=float, default=None,
+                   help="gait period, s (default: the gait's valid period, its measured min_period_s, "
+                        "at least 4 s; `oal gaits show NAME`)")
+    p.add_argument("--allow-below-min-period", action="store_true",
+                   help="let the gait generator run a period below the gait's min_period_s (warned)")
+    p.add_argument("--engine", default="quasistatic",
+                   help="the mock world's physics: quasistatic (default) or mujoco (docs/mujoco.md)")
     p.add_argument("--ramp", type=float, default=1.0, help="ramp in/out, s (default: %(default)s)")
     p.add_argument("--seed", type=int, default=None, help="seed of a random arena (default: the file's)")
     p.add_argument("--ground", choices=("coulomb", "viscous"), default="coulomb", help="ground model")
@@ -49,6 +55,8 @@ def run(args: argparse.Namespace) -> int:
         ground=args.ground,
         out_dir=Path(args.out),
         run_name=args.name,
+        engine=args.engine,
+        allow_below_min_period=args.allow_below_min_period,
     )
     log = (
         (lambda text: print(text, file=sys.stderr, flush=True))

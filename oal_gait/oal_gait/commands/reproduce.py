@@ -49,6 +49,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"oal reproduce: {e}", file=sys.stderr)
         return 2
     params = study.parameters()
+    params["valid_periods"] = _valid_periods()
     if args.plot:
         from oal_gait.obstacles import plots as opt_plots
 
@@ -91,6 +92,23 @@ def run(args: argparse.Namespace) -> int:
                     for r in rs
                 )
             )
+        print("these figures are quasi-static (rate independent); in dynamics the library's gaits hold "
+              "from: " + ", ".join(f"{k} {v}" for k, v in params["valid_periods"].items()))
         if args.plot:
             print(f"figures in {args.plot}")
     return 0
+
+
+def _valid_periods() -> dict[str, str]:
+    """The period from which each optimized gait's quasi-static figures hold (its min_period_s)."""
+    from oal_gait.gaits.library import load_gaits
+    out = {}
+    for g in load_gaits().values():
+        if g.source.kind == "optimizer":
+            if g.validity is None:
+                out[g.name] = "not measured"
+            elif g.min_period_s is None:
+                out[g.name] = "no tested period"
+            else:
+                out[g.name] = f"{g.min_period_s:g} s"
+    return out

@@ -42,7 +42,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                         "oal_sim.mujoco_world: mass, inertia, AX-12A servos; docs/mujoco.md)")
     p.add_argument("--seed", type=int, help="random arena seed (default: the file's)")
     p.add_argument("--cycles", type=int, default=3, help="gait cycles after the ramp (default 3)")
-    p.add_argument("--period", type=float, default=4.0, help="gait period in s (default 4)")
+    p.add_argument("--period", type=float, default=None,
+                   help="gait period in s (default: the gait's valid period, its measured min_period_s, at "
+                        "least 4 s; `oal gaits show NAME`)")
     p.add_argument(
         "--ramp",
         type=float,
@@ -99,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
                           drag_ratio=args.drag_ratio)
     except EngineError as exc:
         raise SystemExit(f"oal sim: {exc}") from None
-    for name in ("period", "amplitude_scale", "mocap_hz"):
+    for name in ("amplitude_scale", "mocap_hz"):
         _positive("--" + name.replace("_", "-"), getattr(args, name))
     for name in ("drag_ratio", "post_radius"):
         if getattr(args, name) is not None:
@@ -126,6 +128,16 @@ def run(args: argparse.Namespace) -> int:
             arena = load_arena(args.arena, robot, seed=args.seed)
     except (GaitLibraryError, ArenaConfigError, PostAtError) as exc:
         raise SystemExit(f"oal sim: {exc}") from None
+    from oal_gait.gaits.min_period import default_period
+
+    if args.period is None:
+        args.period, period_source = default_period(gait)
+    else:
+        _positive("--period", args.period)
+        period_source = f"period {args.period:g} s (given)"
+        mp = gait.min_period_s
+        if mp is not None and args.period < mp - 1e-9:
+            period_source += f"; below the gait's min_period_s {mp:g} s, where quasi-static motion holds"
     ramp = (0.0 if args.post_at else 0.5 * args.period) if args.ramp is None else args.ramp
     if ramp < 0:
         raise SystemExit(f"oal sim: --ramp must be >= 0, got {ramp}")
@@ -173,6 +185,7 @@ def run(args: argparse.Namespace) -> int:
         "contact_compliance_m_per_n": compliance if args.engine == "quasistatic" else None,
         "post_at": args.post_at,
         "start_phase": phase,
+        "period_source": period_source,
         "mass_kg": robot.mass_kg,
         "amplitude_scale": args.amplitude_scale,
         "body_length_m": bl,
@@ -256,6 +269,7 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(summary, indent=2))
     else:
         d = summary["displacement_per_cycle_bl"]
+        print(period_source)
         print(
             f"{title}: {args.cycles} cycles, displacement per cycle (BL) "
             + ", ".join(f"{v:+.3f}" for v in d)

@@ -33,7 +33,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument("--only", choices=IDS, help="run one study only")
     p.add_argument("--cycles", type=int, default=3, help="gait cycles per trial (default 3, as the paper)")
-    p.add_argument("--period", type=float, default=4.0, help="gait period in s (default 4)")
+    p.add_argument("--period", type=float, default=None,
+                   help="gait period in s (default: each gait's valid period, its measured min_period_s, at "
+                        "least 4 s; printed)")
     p.add_argument(
         "--steps-per-cycle", type=int, default=100, help="simulation steps per cycle (default 100)"
     )
@@ -52,6 +54,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import sys
     import time
     from pathlib import Path
 
@@ -62,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
         args.cycles < 1
         or args.steps_per_cycle < 8
         or args.jobs < 1
-        or not args.period > 0
+        or not (args.period is None or args.period > 0)
         or args.resamples < 100
     ):
         raise SystemExit(
@@ -76,6 +79,9 @@ def run(args: argparse.Namespace) -> int:
         jobs=args.jobs,
         resamples=args.resamples,
     )
+    if args.period is None:
+        print("periods: each gait at its valid period (its measured min_period_s, at least 4 s; "
+              "`oal gaits show NAME`)", file=sys.stderr)
     t0 = time.perf_counter()
     try:
         entries = run_study(args.seeds, args.only, settings, out=args.out)
