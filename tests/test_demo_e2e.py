@@ -203,3 +203,25 @@ def test_joint_states_effort_is_the_simulated_joint_torque(which, request):
     assert np.mean(match) > 0.95, (
         f"{np.mean(match):.2f} of the effort samples match a recent simulated torque"
     )
+
+
+@pytest.fixture(scope="module")
+def demo_mujoco(tmp_path_factory):
+    # the full stack against dynamics (issue 22): the mock world on MuJoCo, free ground, one cycle of
+    # the travelling wave at 2 s (its measured min_period_s, config/gaits/validity.md)
+    return _run_demo(tmp_path_factory.mktemp("demo_mujoco"), "--engine", "mujoco", "--cycles", "1",
+                     "--period", "2", "--ramp", "0.5", "--arena", "free", "--gait", "travelling_wave")
+
+
+def test_the_stack_runs_against_mujoco_and_moves_as_the_batch_engine(demo_mujoco):
+    assert demo_mujoco["cycles"] == 1
+    log = next(Path(demo_mujoco["logs"]).glob("mock_world*")).read_text()
+    assert "engine mujoco" in log and "MuJoCo steps" in log
+    with open(demo_mujoco["truth_csv"]) as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) > 100  # the world followed the servo stream (100 Hz) through the trial
+    # the mocap's displacement per cycle against the same gait in batch on the same engine (+0.021 BL):
+    # the travelling wave moves forward on MuJoCo's dry friction through every node
+    batch = demo_mujoco["free_ground_displacement_per_cycle_bl"]
+    assert 0.01 < batch < 0.03
+    assert abs(demo_mujoco["displacement_per_cycle_bl"] - batch) < 0.5 * batch, demo_mujoco
