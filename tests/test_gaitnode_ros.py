@@ -134,6 +134,7 @@ def test_a_run_from_a_params_file_commands_exactly_the_gait(ros, tmp_path):
         "gait": "ellipse_phi45_theta22p5",
         "gait_file": "paper.yaml",
         "period_s": T,
+        "allow_below_min_period": True,  # plumbing at a short period, not the gait's physics
         "cycles": cycles,
         "rate_hz": rate,
         "amplitude_scale": scale,
@@ -232,7 +233,8 @@ def test_a_run_from_a_params_file_commands_exactly_the_gait(ros, tmp_path):
 
 def test_gait_change_at_a_boundary_rejections_with_reasons_stop_and_sigterm(ros, tmp_path):
     T, R = 1.0, 0.3
-    params = {"gait": "sparse_ellipse", "period_s": T, "cycles": 0, "ramp_s": R, "start_on_launch": True}
+    params = {"gait": "sparse_ellipse", "period_s": T, "cycles": 0, "ramp_s": R, "start_on_launch": True,
+              "allow_below_min_period": True}  # plumbing at a short period, not the gait's physics
     with running(
         gait_generator(params_file(tmp_path, **params)), env=workspace_env(), stop_signal=signal.SIGTERM
     ) as proc:
@@ -248,6 +250,8 @@ def test_gait_change_at_a_boundary_rejections_with_reasons_stop_and_sigterm(ros,
             ({"joint_limit_rad": 3.0}, "may only tighten"),
             ({"joint_limit_rad": 0.5}, "beyond the joint limit 0.5000 rad"),
             ({"gait_file": str(tmp_path / "none.yaml")}, "cannot read gait library"),
+            # 1 s is below sparse_ellipse's measured min_period_s (>= 2 s, the shortest tested period)
+            ({"allow_below_min_period": False}, "below its min_period_s"),
         ]:
             (result,) = ros.set_parameters(**change)
             assert not result.successful and reason in result.reason, (change, result.reason)
@@ -368,6 +372,7 @@ def test_oal_gait_node_passes_ros_args_through_and_interpolates_a_table_gait(ros
     params = {
         "gait": "head_contact_right_table",
         "period_s": 2,
+        "allow_below_min_period": True,  # the spline's samples, not the gait's physics
         "rate_hz": rate,
         "ramp_s": 0.5,
         "start_on_launch": True,

@@ -130,6 +130,7 @@ def gait_node_cmd(tmp_path: Path) -> list[str]:
                     "ros__parameters": {
                         "gait": "sparse_ellipse",
                         "period_s": 0.6,
+                        "allow_below_min_period": True,  # plumbing at a short period
                         "ramp_s": 0.2,
                         "rate_hz": 50.0,
                     }

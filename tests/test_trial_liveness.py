@@ -25,7 +25,8 @@ pytestmark = pytest.mark.ros
 def gait_cmd(tmp_path: Path) -> list[str]:
     pfile = tmp_path / "gait.yaml"
     pfile.write_text(yaml.safe_dump({"gait_generator": {"ros__parameters": {
-        "gait": "sparse_ellipse", "period_s": 0.6, "ramp_s": 0.2, "rate_hz": 50.0}}}))
+        "gait": "sparse_ellipse", "period_s": 0.6, "ramp_s": 0.2, "rate_hz": 50.0,
+        "allow_below_min_period": True}}}))  # plumbing at a short period
     return [
         str(installed_executable("oal_gait", "gait_generator")),
         "--ros-args",

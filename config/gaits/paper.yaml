@@ -18,6 +18,7 @@
 library: paper
 gaits:
   - name: travelling_wave
+    validity: {min_period_s: 2.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
     description: "Travelling wave (circle in shape space, phi = pi/2): best among densely distributed posts"
     source: {kind: template, detail: "paper Sec. Results, OAL with densely distributed obstacles; Fig. results (b); phi = pi/2"}
     n_yaw_joints: 6
@@ -25,6 +26,7 @@ gaits:
     shape:
       template: {family: travelling_wave, amplitude: 0.7}
   - name: standing_wave
+    validity: {min_period_s: 2.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
     description: "Standing wave (line w1 = w2 in shape space, phi = 0)"
     source: {kind: template, detail: "paper Sec. Results, varying ellipse eccentricity; phi = 0"}
     n_yaw_joints: 6
@@ -32,6 +34,7 @@ gaits:
     shape:
       template: {family: standing_wave, amplitude: 0.7}
   - name: sparse_ellipse
+    validity: {min_period_s: 2.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
     description: "The paper's sparse-obstacle template: elliptical gait phi = pi/4, theta = pi/4"
     source: {kind: template, detail: "paper Sec. Conclusion (3) and Results, OAL with sparsely distributed obstacles; phi = pi/4, theta = pi/4"}
     n_yaw_joints: 6
@@ -39,6 +42,7 @@ gaits:
     shape:
       template: {family: ellipse, amplitude: 0.7, phi: 0.7853981633974483, theta: 0.7853981633974483}
   - name: ellipse_phi0_theta45
+    validity: {min_period_s: 2.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
     description: "Ellipse phi sweep: phi = 0, theta = pi/4 (sparse posts)"
     source: {kind: template, detail: "paper Sec. Results, varying ellipse eccentricity; Fig. results (a, top); phi = 0"}
     n_yaw_joints: 6
@@ -46,6 +50,7 @@ gaits:
     shape:
       template: {family: ellipse, amplitude: 0.7, phi: 0.0, theta: 0.7853981633974483}
   - name: ellipse_phi22p5_theta45
+    validity: {min_period_s: 2.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
     description: "Ellipse phi sweep: phi = pi/8, theta = pi/4 (sparse posts)"
     source: {kind: template, detail: "paper Sec. Results, varying ellipse eccentricity; Fig. results (a, top); phi = pi/8"}
     n_yaw_joints: 6
@@ -53,6 +58,7 @@ gaits:
     shape:
       template: {family: ellipse, amplitude: 0.7, phi: 0.39269908169872414, theta: 0.7853981633974483}
   - name: ellipse_phi45_theta45
+    validity: {min_period_s: 2.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
     description: "Ellipse phi sweep: phi = pi/4, theta = pi/4 (sparse posts) (also the theta sweep's theta = pi/4)"
     source: {kind: template, detail: "paper Sec. Results, varying ellipse eccentricity; Fig. results (a, top); phi = pi/4"}
     n_yaw_joints: 6
@@ -60,6 +66,7 @@ gaits:
     shape:
       template: {family: ellipse, amplitude: 0.7, phi: 0.7853981633974483, theta: 0.7853981633974483}
   - name: ellipse_phi67p5_theta45
+    validity: {min_period_s: 2.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
     description: "Ellipse phi sweep: phi = 3pi/8, theta = pi/4 (sparse posts)"
     source: {kind: template, detail: "paper Sec. Results, varying ellipse eccentricity; Fig. results (a, top); phi = 3pi/8"}
     n_yaw_joints: 6
@@ -67,6 +74,7 @@ gaits:
     shape:
       template: {family: ellipse, amplitude: 0.7, phi: 1.1780972450961724, theta: 0.7853981633974483}
   - name: ellipse_phi90_theta45
+    validity: {min_period_s: 2.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
     description: "Ellipse phi sweep: phi = pi/2, theta = pi/4 (sparse posts)"
     source: {kind: template, detail: "paper Sec. Results, varying ellipse eccentricity; Fig. results (a, top); phi = pi/2"}
     n_yaw_joints: 6
@@ -74,6 +82,7 @@ gaits:
     shape:
       template: {family: ellipse, amplitude: 0.7, phi: 1.5707963267948966, theta: 0.7853981633974483}
   - name: ellipse_phi45_theta0
+    validity: {min_period_s: 2.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
     description: "Ellipse theta sweep: phi = pi/4, theta = 0 (sparse posts)"
     source: {kind: template, detail: "paper Sec. Results, varying ellipse orientation; Fig. results (a, bottom), Fig. GaitID (c); theta = 0"}
     n_yaw_joints: 6
@@ -81,6 +90,7 @@ gaits:
     shape:
       template: {family: ellipse, amplitude: 0.7, phi: 0.7853981633974483, theta: 0.0}
   - name: ellipse_phi45_theta22p5
+    validity: {min_period_s: 2.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
     description: "Ellipse theta sweep: phi = pi/4, theta = pi/8 (sparse posts)"
     source: {kind: template, detail: "paper Sec. Results, varying ellipse orientation; Fig. results (a, bottom), Fig. GaitID (c); theta = pi/8"}
     n_yaw_joints: 6
@@ -88,6 +98,7 @@ gaits:
     shape:
       template: {family: ellipse, amplitude: 0.7, phi: 0.7853981633974483, theta: 0.39269908169872414}
   - name: ellipse_phi45_theta67p5
+    validity: {min_period_s: 2.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
     description: "Ellipse theta sweep: phi = pi/4, theta = 3pi/8 (sparse posts)"
     source: {kind: template, detail: "paper Sec. Results, varying ellipse orientation; Fig. results (a, bottom), Fig. GaitID (c); theta = 3pi/8"}
     n_yaw_joints: 6
@@ -95,6 +106,7 @@ gaits:
     shape:
       template: {family: ellipse, amplitude: 0.7, phi: 0.7853981633974483, theta: 1.1780972450961724}
   - name: ellipse_phi45_theta81
+    validity: {min_period_s: 2.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
     description: "Ellipse theta sweep: phi = pi/4, theta = 0.45pi (sparse posts)"
     source: {kind: template, detail: "paper Sec. Results, varying ellipse orientation; Fig. results (a, bottom), Fig. GaitID (c); theta = 0.45pi"}
     n_yaw_joints: 6
@@ -102,6 +114,7 @@ gaits:
     shape:
       template: {family: ellipse, amplitude: 0.7, phi: 0.7853981633974483, theta: 1.413716694115407}
   - name: ellipse_phi45_theta90
+    validity: {min_period_s: 2.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
     description: "Ellipse theta sweep: phi = pi/4, theta = pi/2 (sparse posts)"
     source: {kind: template, detail: "paper Sec. Results, varying ellipse orientation; Fig. results (a, bottom), Fig. GaitID (c); theta = pi/2"}
     n_yaw_joints: 6
@@ -109,6 +122,7 @@ gaits:
     shape:
       template: {family: ellipse, amplitude: 0.7, phi: 0.7853981633974483, theta: 1.5707963267948966}
   - name: ellipse_phi45_theta126
+    validity: {min_period_s: 2.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
     description: "Ellipse theta sweep: phi = pi/4, theta = 0.7pi (sparse posts)"
     source: {kind: template, detail: "paper Sec. Results, varying ellipse orientation; Fig. results (a, bottom), Fig. GaitID (c); theta = 0.7pi"}
     n_yaw_joints: 6
@@ -116,6 +130,7 @@ gaits:
     shape:
       template: {family: ellipse, amplitude: 0.7, phi: 0.7853981633974483, theta: 2.199114857512855}
   - name: travelling_wave_fs0p25
+    validity: {min_period_s: 2.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
     description: "Travelling wave with f_s = 0.25 spatial waves (parallel walls f_s sweep)"
     source: {kind: template, detail: "paper Sec. Results, shape basis function optimization (parallel walls); Fig. lie (b); f_s = 0.25"}
     n_yaw_joints: 6
@@ -123,6 +138,7 @@ gaits:
     shape:
       template: {family: travelling_wave, amplitude: 0.7}
   - name: travelling_wave_fs0p50
+    validity: {min_period_s: 2.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
     description: "Travelling wave with f_s = 0.5 spatial waves (parallel walls f_s sweep)"
     source: {kind: template, detail: "paper Sec. Results, shape basis function optimization (parallel walls); Fig. lie (b); f_s = 0.5"}
     n_yaw_joints: 6
@@ -130,6 +146,7 @@ gaits:
     shape:
       template: {family: travelling_wave, amplitude: 0.7}
   - name: travelling_wave_fs0p75
+    validity: {min_period_s: 2.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
     description: "Travelling wave with f_s = 0.75 spatial waves (parallel walls f_s sweep)"
     source: {kind: template, detail: "paper Sec. Results, shape basis function optimization (parallel walls); Fig. lie (b); f_s = 0.75"}
     n_yaw_joints: 6
@@ -137,6 +154,7 @@ gaits:
     shape:
       template: {family: travelling_wave, amplitude: 0.7}
   - name: travelling_wave_fs1p00
+    validity: {min_period_s: 2.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
     description: "Travelling wave with f_s = 1.0 spatial waves (parallel walls f_s sweep)"
     source: {kind: template, detail: "paper Sec. Results, shape basis function optimization (parallel walls); Fig. lie (b); f_s = 1.0"}
     n_yaw_joints: 6
@@ -144,6 +162,7 @@ gaits:
     shape:
       template: {family: travelling_wave, amplitude: 0.7}
   - name: travelling_wave_fs1p25
+    validity: {min_period_s: 2.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
     description: "Travelling wave with f_s = 1.25 spatial waves (parallel walls f_s sweep)"
     source: {kind: template, detail: "paper Sec. Results, shape basis function optimization (parallel walls); Fig. lie (b); f_s = 1.25"}
     n_yaw_joints: 6
@@ -151,6 +170,7 @@ gaits:
     shape:
       template: {family: travelling_wave, amplitude: 0.7}
   - name: travelling_wave_fs1p50
+    validity: {min_period_s: 2.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
     description: "Travelling wave with f_s = 1.5 spatial waves (parallel walls f_s sweep)"
     source: {kind: template, detail: "paper Sec. Results, shape basis function optimization (parallel walls); Fig. lie (b); f_s = 1.5"}
     n_yaw_joints: 6

@@ -7,12 +7,15 @@
 #      (or: oal gait-node --ros-args --params-file config/params/single_post_head_contact_right.yaml)
 # The fitted ellipse template instead: -p gait:=head_contact_right_ellipse
 # period_s and ramp_s are not given in the paper; with 4 s cycles no joint of these gaits
-# moves faster than 2.2 rad/s (AX-12A no-load speed: about 12 rad/s).
+# moves faster than 2.2 rad/s (AX-12A no-load speed: about 12 rad/s). The period is 16 s: the
+# table gait's measured min_period_s (config/gaits/validity.md: below it the head's push on the
+# post is an impact and MuJoCo's turn differs from the quasi-static one); the ellipse template
+# holds from 8 s. The gait generator refuses a shorter period without allow_below_min_period.
 gait_generator:
   ros__parameters:
     gait: head_contact_right_table
     gait_file: ""
-    period_s: 4.0
+    period_s: 16.0
     cycles: 3
     rate_hz: 50.0
     amplitude_scale: 1.0
