@@ -32,8 +32,9 @@ import yaml
 from oal_bringup import launcher, rosenv
 from oal_bringup.launch_xml import LaunchError, NodeLaunch, PackageIndex, load_launch
 from oal_bringup.supervisor import Supervisor
-from oal_description.arena import load_arena
+from oal_description.arena import ArenaConfigError, load_arena
 from oal_description.robot import load_robot
+from oal_driver.mock.options import NO_PORT
 from oal_gait.gaits.library import GaitLibraryError, find_gait
 from oal_gait.gaits.min_period import default_period
 from oal_sim.engines import EngineError, check_engine
@@ -78,12 +79,12 @@ class DemoConfig:
             return self.period_s, f"period {self.period_s:g} s (given)"
         try:
             return default_period(find_gait(self.gait))
-        except GaitLibraryError as exc:
-            raise DemoError(str(exc)) from None
+        except (GaitLibraryError, KeyError) as exc:
+            raise DemoError(f"--gait: {exc}") from None
 
     def check(self) -> None:
-        if self.cycles < 1:
-            raise DemoError(f"cycles must be >= 1, got {self.cycles}")
+        if isinstance(self.cycles, bool) or not isinstance(self.cycles, int) or self.cycles < 1:
+            raise DemoError(f"cycles must be an integer >= 1, got {self.cycles!r}")
         try:
             check_engine(self.engine)
         except EngineError as exc:
@@ -97,6 +98,17 @@ class DemoConfig:
             raise DemoError(f"period_s must be a finite number > 0, got {period}")
         if not (math.isfinite(self.ramp_s) and self.ramp_s >= 0):
             raise DemoError(f"ramp_s must be >= 0, got {self.ramp_s}")
+
+    def check_names(self) -> None:
+        """The gait and the arena exist (one line naming what is allowed), before anything is made."""
+        try:
+            find_gait(self.gait)
+        except (GaitLibraryError, KeyError) as exc:
+            raise DemoError(f"--gait: {exc}") from None
+        try:
+            load_arena(self.arena, load_robot(), seed=self.seed)
+        except ArenaConfigError as exc:
+            raise DemoError(f"--arena: {exc}") from None
 
 
 @dataclass
@@ -139,7 +151,7 @@ def _sim_nodes(cfg: DemoConfig, env: dict[str, str], run_dir: Path, tty: Path, s
         "natnet_version": cfg.natnet_version, "mocap_rate_hz": str(cfg.mocap_rate_hz),
         "truth_csv": str(truth_csv), "arena_json": str(arena_file), "record": "false",
         # joint torques in N m need the dry-friction force scale: no load feedback on viscous ground
-        "load_port": str(load_port) if cfg.ground == "coulomb" else "",
+        "load_port": str(load_port) if cfg.ground == "coulomb" else NO_PORT,
     }
     try:
         sim = PackageIndex.from_env(env).share("oal_bringup") / "launch" / "sim.launch.xml"
@@ -151,6 +163,7 @@ def _sim_nodes(cfg: DemoConfig, env: dict[str, str], run_dir: Path, tty: Path, s
 def run_demo(cfg: DemoConfig, log: Any = print) -> DemoResult:
     """Run one complete simulated trial through every node; returns where everything is."""
     cfg.check()
+    cfg.check_names()  # a refused run leaves no run folder behind
     log(f"{cfg.gait}: {cfg.period()[1]}; mock world engine {cfg.engine}")
     t_start = time.monotonic()
     stamp = time.strftime("%Y%m%d_%H%M%S", time.gmtime())
@@ -230,8 +243,7 @@ def _run_trial(cfg: DemoConfig, sup: Supervisor, bags: Path, arena_file: Path, l
         if not supervised.wait(lambda: stack.count_publishers("mocap/midline") > 0
                                and stack.count_publishers("joint_states") > 0, 30.0):
             raise DemoError("the bridge or the driver never published (see the logs)")
-        outcome = run_trial(plan, supervised, 1, ask=lambda _: None)
-        log(f"trial done: {outcome.cycles_seen} cycles in {outcome.duration_s:.1f} s -> {outcome.bag}")
+        outcome = run_trial(plan, supervised, 1, ask=lambda _: None)  # it logs "trial 1/1 done: ..."
         return Path(outcome.bag)
     finally:
         stack.close()

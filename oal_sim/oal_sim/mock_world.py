@@ -348,9 +348,12 @@ class MockWorld:
         return np.concatenate(times), np.concatenate(marks)
 
     def run(self, listener: ServoStateListener, stop: threading.Event, idle_timeout_s: float = 0.5) -> None:
-        """Follow the servo stream until stop is set."""
+        """Follow the servo stream until stop is set (checked between readings: a world far behind
+        the stream, e.g. MuJoCo's on a loaded machine, still stops at once)."""
         while not stop.is_set():
             for reading in self.catch_up(listener.receive_all(idle_timeout_s)):
+                if stop.is_set():
+                    break
                 self.apply(reading)
 
     def catch_up(self, queued: list[ServoReading]) -> list[ServoReading]:
