@@ -152,3 +152,17 @@ def test_oal_sim_refuses_an_unknown_engine_in_one_line(tmp_path):
     with pytest.raises(SystemExit, match="oal sim: unknown engine 'bullet'; allowed: quasistatic, mujoco"):
         oal_main(["sim", "--gait", "travelling_wave", "--arena", "free", "--engine", "bullet",
                   "--out", str(tmp_path)])
+
+
+def test_the_mock_worlds_stepper_skips_an_idle_body_and_moves_a_driven_one(robot):
+    from oal_sim.mujoco_world import MujocoStepper
+
+    st = MujocoStepper(MujocoWorld(robot, load_arena("free", robot)))
+    r = np.zeros(6)
+    for _ in range(5):  # the stack waiting with the servos holding the straight pose
+        st.step(r, np.zeros(6), 0.01, r_start=r)
+    assert st.rest_intervals == 5 and st.physics_steps == 0
+    rdot = np.full(6, 0.5)
+    res = st.step(r + 0.005 * rdot, rdot, 0.01, r_start=r)
+    assert st.physics_steps == 10 and res.solver == "mujoco"
+    assert np.abs(res.r).max() > 1e-4 and np.all(np.isfinite(res.pose))  # the servos started to follow

@@ -341,6 +341,11 @@ class _NotStiff:
     stiff: bool = False
 
 
+#: a body slower than this everywhere (m/s or rad/s per coordinate) with unchanged set points is at
+#: rest: the mock world skips the physics of the interval (an idle stack costs nothing)
+REST_SPEED = 1e-6
+
+
 class MujocoStepper:
     """The MuJoCo world behind the quasi-static world's stepping interface (the mock world's).
 
@@ -354,6 +359,7 @@ class MujocoStepper:
         self.mj = world
         self.servo = _NotStiff()
         self.physics_steps = 0
+        self.rest_intervals = 0  # intervals skipped: the body at rest, the set points unchanged
 
     @property
     def state(self) -> WorldState:
@@ -383,11 +389,17 @@ class MujocoStepper:
         w.model.opt.timestep = h / n
         start = np.asarray(r_mid, dtype=float) - 0.5 * h * np.asarray(rdot) if r_start is None else r_start
         limit = w.servo.torque_limit_nm * (1 - 1e-9)
-        peak = np.zeros(len(start))
-        for i in range(n):
-            w.step(start + (i + 0.5) * (h / n) * np.asarray(rdot))
-            peak = np.maximum(peak, np.abs(w.data.actuator_force))
-        self.physics_steps += n
+        peak = np.abs(np.array(w.data.actuator_force))
+        resting = (not np.any(rdot) and np.array_equal(start, w.data.ctrl)
+                   and float(np.max(np.abs(w.data.qvel))) < REST_SPEED)
+        if resting:  # at rest with the set points held: nothing moves (dry friction holds it), no steps
+            w.data.time += h
+            self.rest_intervals += 1
+        else:
+            for i in range(n):
+                w.step(start + (i + 0.5) * (h / n) * np.asarray(rdot))
+                peak = np.maximum(peak, np.abs(w.data.actuator_force))
+            self.physics_steps += n
         if not np.all(np.isfinite(w.data.qpos)):
             raise WorldError(f"mujoco: the simulation diverged at t = {w.data.time:.3f} s")
         w.sync_geometry()

@@ -207,7 +207,8 @@ def run(args: argparse.Namespace) -> int:
         + (
             f"; {loads.sent} load datagrams, max |joint torque| {mock.max_torque_nm:.3f} N m" if loads else ""
         )
-        + (f"; {world.physics_steps} MuJoCo steps" if not isinstance(world, World) else ""),
+        + (f"; {world.physics_steps} MuJoCo steps, {world.rest_intervals} intervals at rest"
+           if not isinstance(world, World) else ""),
         flush=True,
     )
     return 0
