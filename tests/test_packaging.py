@@ -56,6 +56,7 @@ PIP_ONLY = {
     "natnetsdk": "natnetsdk",
     "clarabel": "clarabel",
     "cvxpy": "cvxpy",
+    "mujoco": "mujoco-core",
 }
 
 
