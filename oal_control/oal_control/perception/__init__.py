@@ -1,0 +1,1 @@
+"""Perception of the posts: lab (mocap midline + a measured post map) and proprioceptive (servo load)."""
