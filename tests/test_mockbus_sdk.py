@@ -399,7 +399,8 @@ def test_simulated_torque_is_reported_as_present_load_up_to_the_torque_limit(tmp
     # the world's torque per servo arrives on --load-udp; the real SDK reads register 40 over the pty
     from oal_driver.protocol.units import load_to_effort_nm
 
-    with MockBusProcess(["--ids", "3,4", "--load-udp", "0"], link=tmp_path / "bus") as m:
+    args = ["--ids", "3,4", "--load-udp", "0", "--load-model", "exact"]  # the register without noise
+    with MockBusProcess(args, link=tmp_path / "bus") as m:
         port = open_port(m.path)
         ph = sdk.PacketHandler(1.0)
 

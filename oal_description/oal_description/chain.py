@@ -406,3 +406,18 @@ def closest_on_segments(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[np
     t = np.clip(np.einsum("lkj,lj->lk", ap, ab) / den[:, None], 0.0, 1.0)
     q = a[:, None, :] + t[..., None] * ab[:, None, :]
     return t, q
+
+
+def capsule_post_gaps(
+    a: np.ndarray, b: np.ndarray, half_width: float, posts: np.ndarray, radius: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Surface-to-surface clearance of link capsules a-b (L, 2) of ``half_width`` to circular posts (K, 2).
+
+    Returns (t (L, K), q (L, K, 2), gap (L, K)): the closest midline points q = a + t (b - a) and
+    gap = |q - post| - half_width - radius (m, < 0 = overlapping). The one contact geometry of the
+    simulator (oal_sim.contacts) and of lab perception (oal_control.perception.lab).
+    """
+    t, q = closest_on_segments(posts, a, b)
+    rel = q - posts[None, :, :]
+    gap = np.hypot(rel[..., 0], rel[..., 1]) - half_width - radius
+    return t, q, gap

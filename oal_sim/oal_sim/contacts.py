@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from oal_description.chain import closest_on_segments
+from oal_description.chain import capsule_post_gaps, closest_on_segments
 
 POST, WALL = 0, 1
 _EPS = 1e-12
@@ -71,9 +71,8 @@ def post_contacts(a: np.ndarray, b: np.ndarray, half_width: float, posts: np.nda
     if near.size == 0:
         return ContactSet.empty()
     c = posts[near]
-    t, q = closest_on_segments(c, a, b)  # (L, K)
+    t, q, gap = capsule_post_gaps(a, b, half_width, c, radius)  # (L, K)
     rel = q - c[None, :, :]
-    gap = np.hypot(rel[..., 0], rel[..., 1]) - half_width - radius
     keep = gap < margin
     keep[:-1] &= t[:-1] < 1.0 - 1e-12  # a joint's post is the next link's (its t = 0)
     li, ki = np.nonzero(keep)

@@ -24,10 +24,11 @@ from pathlib import Path
 from types import FrameType
 from typing import IO, Any
 
+from oal_driver.mock.load_register import LoadRegisterModel, load_noise
 from oal_driver.mock.options import add_arguments
 from oal_driver.mock.servo import SimServo
 from oal_driver.protocol import packet as p1
-from oal_driver.protocol.units import baud_register, byte_time_s
+from oal_driver.protocol.units import STALL_TORQUE_NM, baud_register, byte_time_s
 
 STATE_PERIOD_S = 0.010
 STEP_S = 0.004  # physics resolution of the simulated servos
@@ -642,7 +643,12 @@ def serve(args: Any) -> int:
     overheat = bus.on_bus(args.overheat or "", "--overheat")
     undervolt = bus.on_bus(getattr(args, "undervolt", "") or "", "--undervolt")
     wrong_model = bus.on_bus(args.wrong_model or "", "--wrong-model")
+    load_spec = getattr(args, "load_model", "exact")
+    noise = None if load_spec == "exact" else load_noise(None if load_spec == "config" else load_spec)
     for s in bus.servos:
+        if noise is not None:  # each servo its own offset and noise stream, seeded by its id
+            seed = (args.seed or 0) * 1000 + s.servo_id
+            s.load_model = LoadRegisterModel(STALL_TORQUE_NM, 1, noise, seed=seed)
         s.external_overload = s.id in overload
         s.overheated = s.id in overheat
         s.undervolted = s.id in undervolt

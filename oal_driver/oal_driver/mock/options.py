@@ -93,4 +93,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         '{"torque_nm": {"<id>": N m}}), reported as present load up to the torque limit '
         "('' = none)",
     )
+    p.add_argument(
+        "--load-model",
+        default="config",
+        metavar="PATH",
+        help="present load reading of the world's torque: 'config' = the AX-12A figures of "
+        "config/servo_load.yaml (offset, noise, dead band), a file of that format, or 'exact' "
+        "(quantised only)",
+    )
     p.add_argument("--seed", type=int, help="random seed for probabilistic faults")

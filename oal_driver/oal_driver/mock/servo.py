@@ -11,15 +11,20 @@ by a load above the maximum torque), :attr:`overheated` (motor temperature above
 the limit) and :attr:`undervolted` (supply below the minimum voltage limit).
 
 Load: with :attr:`output_torque_nm` set (the torque a simulated world needs from this servo,
-N m, + = counter-clockwise = increasing ticks), the present load (40) is that torque in
-load units, saturated at the torque limit (34): the servo cannot exert more, and a servo at
-its limit reports the limit. Without it, a friction-like estimate proportional to speed.
+N m, + = counter-clockwise = increasing ticks), the present load (40) is the drive output of that
+torque in load units, saturated at the torque limit (34): the servo cannot exert more, and a servo at
+its limit reports the limit; with :attr:`load_model` (oal_driver.mock.load_register) the reading has
+the AX-12A's offset, noise and dead band (config/servo_load.yaml). Without a world torque, a
+friction-like estimate proportional to speed.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numpy as np
+
+from oal_driver.mock.load_register import LoadRegisterModel
 from oal_driver.protocol import packet as p1
 from oal_driver.protocol.control_table import ControlTable
 from oal_driver.protocol.units import (
@@ -51,6 +56,7 @@ class SimServo:
     overheated: bool = False
     undervolted: bool = False
     output_torque_nm: float | None = None  # torque the simulated world asks of this servo (+ = CCW)
+    load_model: LoadRegisterModel | None = None  # the register's offset, noise, dead band (None: exact)
     _overload_latched: bool = field(default=False, init=False)
     _registered: tuple[int, bytes] | None = field(default=None, init=False)
 
@@ -118,7 +124,10 @@ class SimServo:
             reg = direction_bit_from_signed(1023 * (1 if t.get("goal_position") >= self.position else -1))
         elif self.output_torque_nm is not None:  # the world's torque, up to what the servo can exert
             limit = t.get("torque_limit") if self._torque_on() else 0
-            reg = effort_nm_to_load(self.output_torque_nm, 1, limit)
+            if self.load_model is None:
+                reg = effort_nm_to_load(self.output_torque_nm, 1, limit)
+            else:
+                reg = self.load_model.registers(np.array([self.output_torque_nm]), limit)[0]
         else:
             vmax = NO_LOAD_SPEED_RPM * TICKS_PER_S_PER_RPM
             reg = direction_bit_from_signed(round(1023 * MOVING_LOAD_FRACTION * velocity_ticks_s / vmax))
