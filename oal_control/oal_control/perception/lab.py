@@ -95,7 +95,7 @@ class LabPerception:
 
     @property
     def n_links(self) -> int:
-        return self.chain.n_links
+        return int(self.chain.n_links)
 
     def _invalid(self, t: float) -> Percept:
         n = self.post_map.n_posts if self.post_map is not None else 0

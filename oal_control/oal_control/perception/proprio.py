@@ -35,36 +35,102 @@ class ProprioSettings:
     """Noise figures and thresholds of proprioceptive contact sensing (SI; docs/perception.md)."""
 
     load_sd_nm: float = 0.0136  # present load: noise 8, offset 4 units of 1.5/1023 N m (servo_load.yaml)
-    model_sd_nm: float = 0.02  # quasi-static free-ground prediction error (measured: docs/perception.md)
+    model_sd_nm: float = 0.01  # quasi-static free-ground prediction error (measured: docs/perception.md)
     chi2_free: float = 40.0  # sum over joints of (residual / sd)^2 beyond which free ground is rejected
-    explained: float = 0.35  # a hypothesis must leave at most this fraction of the free residual
+    chi2_floor: float = 12.0  # below this the post hypotheses are not even computed (<= chi2_free)
+    explained: float = 0.5  # a hypothesis must leave at most this fraction of the free residual
     min_force_n: float = 0.05  # the smallest post force believed (N)
-    confirm: int = 2  # consecutive updates a hypothesis must hold before it is reported
+    confirm: int = 2  # updates of the last ``window`` a contact must be in before it is reported
+    window: int = 4
+    second_post: float = 0.5  # a second post must cut the best single-post chi-square by this factor
+    pair_candidates: int = 6  # pairs are formed from this many best single-post hypotheses
     stale_s: float = 0.25  # joint states older than this: valid=False
     min_rate_rad_s: float = 0.05  # commanded shape speed below which torques carry no contact information
     points_per_link: int = 3  # contact points tried along each link
 
     def __post_init__(self) -> None:
-        for name in ("load_sd_nm", "model_sd_nm", "chi2_free", "explained", "min_force_n", "stale_s",
-                     "min_rate_rad_s"):
+        for name in ("load_sd_nm", "model_sd_nm", "chi2_free", "chi2_floor", "explained", "min_force_n",
+                     "stale_s", "min_rate_rad_s", "second_post"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
                 raise ProprioError(f"proprio settings: {name} must be a finite number >= 0, got {v!r}")
-        for name in ("confirm", "points_per_link"):
+        for name in ("confirm", "window", "points_per_link", "pair_candidates"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ProprioError(f"proprio settings: {name} must be an integer >= 1, got {v!r}")
+        if self.chi2_floor > self.chi2_free:
+            raise ProprioError(f"proprio settings: chi2_floor {self.chi2_floor} must not exceed chi2_free "
+                               f"{self.chi2_free}")
 
 
 @dataclass(frozen=True)
 class Hypothesis:
     """The best explanation of one update's torques (for diagnostics and the detection benchmark)."""
 
-    link: int | None  # None: free ground
-    side: int
+    links: tuple[int, ...]  # () = free ground
+    sides: tuple[int, ...]
+    chi2_free: float  # of the free-ground prediction
+    chi2: float  # of this hypothesis
+    force_n: tuple[float, ...]  # each post's force along its link's left normal
+
+
+@dataclass(frozen=True)
+class Evidence:
+    """What one update's torques say: free ground's chi-square and the best one- and two-post hypotheses."""
+
     chi2_free: float
-    chi2: float
-    force_n: float
+    single: Hypothesis | None = None
+    double: Hypothesis | None = None
+
+
+NO_CONTACT: tuple[int, ...] = ()
+
+
+def decide(ev: Evidence, s: ProprioSettings) -> Hypothesis:
+    """The contacts an update's evidence supports: none unless free ground is rejected (chi2_free) and a
+    hypothesis explains the residual (its chi-square at most ``explained`` of free ground's); two posts
+    only if they cut the best single post's chi-square by ``second_post``; posts weaker than
+    ``min_force_n`` are not believed."""
+    none = Hypothesis(NO_CONTACT, NO_CONTACT, ev.chi2_free, ev.chi2_free, ())
+    if ev.chi2_free <= s.chi2_free or ev.single is None:
+        return none
+    best = ev.single
+    if ev.double is not None and ev.double.chi2 < s.second_post * best.chi2:
+        best = ev.double
+    if best.chi2 > s.explained * ev.chi2_free or min(abs(f) for f in best.force_n) < s.min_force_n:
+        return none
+    return best
+
+
+class ContactTracker:
+    """Reports a (link, side) once it is in ``confirm`` of the last ``window`` decided hypotheses and keeps
+    it while it is in any of them (hysteresis against a hypothesis flickering between updates)."""
+
+    def __init__(self, confirm: int, window: int) -> None:
+        self.confirm, self.window = confirm, window
+        self._history: list[set[tuple[int, int]]] = []
+        self.reported: dict[tuple[int, int], SensedContact] = {}
+
+    def reset(self) -> None:
+        self._history, self.reported = [], {}
+
+    def update(self, t: float, hyp: Hypothesis) -> tuple[SensedContact, ...]:
+        self._history.append(set(zip(hyp.links, hyp.sides, strict=True)))
+        del self._history[: -self.window]
+        counts: dict[tuple[int, int], int] = {}
+        for keys in self._history:
+            for k in keys:
+                counts[k] = counts.get(k, 0) + 1
+        kept = {k: c for k, c in self.reported.items() if counts.get(k, 0) > 0}
+        for k, n in counts.items():
+            if n >= self.confirm and k not in kept:
+                kept[k] = SensedContact(link=k[0], side=k[1], post=None, t=t)
+        self.reported = kept
+        return self.contacts
+
+    @property
+    def contacts(self) -> tuple[SensedContact, ...]:
+        return tuple(sorted(self.reported.values(), key=lambda c: c.link))
 
 
 class ProprioPerception:
@@ -86,12 +152,11 @@ class ProprioPerception:
         frac = 0.5 - (np.arange(k) + 0.5) / k  # contact points evenly along each link
         self._links = np.repeat(np.arange(ll.size), k)
         self._points = (ll[:, None] * frac[None, :]).reshape(-1)
-        self._xi0: np.ndarray | None = None
         self._prev: tuple[float, np.ndarray] | None = None
-        self._candidate: tuple[int, int] | None = None
-        self._count = 0
-        self._reported: SensedContact | None = None
+        self.tracker = ContactTracker(self.settings.confirm, self.settings.window)
         self.last: Hypothesis | None = None
+        self.last_evidence: Evidence | None = None
+        self.last_kind = "reset"  # what the last update did: "reset" | "keep" | "evidence" (for replays)
 
     def set_compliance(self, torque_limit_nm: float, margin_rad: float, slope_rad: float) -> None:
         """The servos' current output limit and compliance (a compliance preset changes them)."""
@@ -140,12 +205,12 @@ class ProprioPerception:
         return out
 
     def _percept(self, t: float, valid: bool) -> Percept:
-        contacts = (self._reported,) if self._reported is not None and valid else ()
+        contacts = self.tracker.contacts if valid else ()
         return Percept(t=t, contacts=contacts, posts_ahead=np.zeros((0, 2)), clearance=None, valid=valid,
                        source="proprioceptive")
 
     def _reset(self) -> None:
-        self._candidate, self._count, self._reported = None, 0, None
+        self.tracker.reset()
 
     def update(self, t: float, commanded: np.ndarray, position: np.ndarray, load: np.ndarray) -> Percept:
         if not math.isfinite(t):
@@ -155,52 +220,57 @@ class ProprioPerception:
         tau_load = self._vector(load, "load")
         self._check_load(tau_load)
         prev, self._prev = self._prev, (t, cmd)
+        self.last, self.last_evidence = None, None
         if prev is None or not 0.0 < t - prev[0] <= self.settings.stale_s:
             self._reset()
-            self.last = None
+            self.last_kind = "reset"
             return self._percept(t, valid=prev is not None and t - prev[0] <= self.settings.stale_s)
         rate = (cmd - prev[1]) / (t - prev[0])
         if float(np.linalg.norm(rate)) < self.settings.min_rate_rad_s:
-            self.last = None
+            self.last_kind = "keep"
             return self._percept(t, valid=True)  # a still shape: keep what was sensed
-        hyp = self._explain(pos, rate, self.measured_torque(cmd, pos, tau_load))
-        self.last = hyp
-        self._track(t, hyp)
+        self.last_kind = "evidence"
+        ev = self.evidence(pos, rate, self.measured_torque(cmd, pos, tau_load))
+        hyp = decide(ev, self.settings)
+        self.last, self.last_evidence = hyp, ev
+        self.tracker.update(t, hyp)
         return self._percept(t, valid=True)
 
-    def _explain(self, pos: np.ndarray, rate: np.ndarray, tau: np.ndarray) -> Hypothesis:
+    def evidence(self, pos: np.ndarray, rate: np.ndarray, tau: np.ndarray) -> Evidence:
+        """Chi-squares of free ground, of the best post on one link and of the best two posts (two links)."""
         s = self.settings
         lim = self.tau_limit_nm
         var = s.load_sd_nm ** 2 + s.model_sd_nm ** 2
-        free = np.clip(self.statics.free(pos, rate)[0], -lim, lim)
+        st = self.statics
+        sh = st.shape(pos, rate)
+        free = np.clip(st.free(pos, rate), -lim, lim)
         chi0 = float(np.sum((tau - free) ** 2) / var)
-        if chi0 <= s.chi2_free:
-            return Hypothesis(None, 0, chi0, chi0, 0.0)
-        best = Hypothesis(None, 0, chi0, chi0, 0.0)
-        xi0 = self._xi0 if self._xi0 is not None and self._xi0.shape == (self._links.size, 3) else None
-        held = self.statics.held(pos, rate, self._links, self._points, xi0)
-        self._xi0 = np.where(held.converged[:, None], held.xi, 0.0) if np.all(held.converged) else None
-        pred = np.clip(held.torque_nm, -lim, lim)
-        chi = np.sum((tau[None, :] - pred) ** 2, axis=1) / var
-        ok = held.converged & (np.abs(held.force_n) >= s.min_force_n)
-        if np.any(ok):
-            i = int(np.argmin(np.where(ok, chi, np.inf)))
-            best = Hypothesis(int(held.link[i]), int(held.side[i]), chi0, float(chi[i]),
-                              float(held.force_n[i]))
-        if best.link is None or best.chi2 > s.explained * chi0:
-            return Hypothesis(None, 0, chi0, best.chi2, best.force_n)
-        return best
-
-    def _track(self, t: float, hyp: Hypothesis) -> None:
-        key = (hyp.link, hyp.side) if hyp.link is not None else None
-        if key is None:
-            self._reset()
-            return
-        if key == self._candidate:
-            self._count += 1
-        else:
-            self._candidate, self._count = key, 1
-        if self._count >= self.settings.confirm:
-            rep = self._reported
-            if rep is None or (rep.link, rep.side) != key:
-                self._reported = SensedContact(link=key[0], side=key[1], post=None, t=t)
+        if chi0 <= s.chi2_floor:
+            return Evidence(chi0)
+        one = st.held(pos, rate, self._links[:, None], self._points[:, None], shape=sh)
+        chi1 = np.sum((tau[None, :] - np.clip(one.torque_nm, -lim, lim)) ** 2, axis=1) / var
+        ok1 = one.converged & (np.abs(one.force_n[:, 0]) >= s.min_force_n)
+        if not np.any(ok1):
+            return Evidence(chi0)
+        chi1 = np.where(ok1, chi1, np.inf)
+        i = int(np.argmin(chi1))
+        single = Hypothesis((int(one.links[i, 0]),), (int(one.side[i, 0]),), chi0, float(chi1[i]),
+                            (float(one.force_n[i, 0]),))
+        # two posts: pairs of the best single-post hypotheses on different links
+        order = [j for j in np.argsort(chi1)[: s.pair_candidates].tolist() if np.isfinite(chi1[j])]
+        pairs = [(a, b) for n, a in enumerate(order) for b in order[n + 1:]
+                 if self._links[a] != self._links[b]]
+        if not pairs:
+            return Evidence(chi0, single)
+        ia, ib = np.array(pairs).T
+        two = st.held(pos, rate, np.stack([self._links[ia], self._links[ib]], axis=1),
+                      np.stack([self._points[ia], self._points[ib]], axis=1), shape=sh)
+        chi2 = np.sum((tau[None, :] - np.clip(two.torque_nm, -lim, lim)) ** 2, axis=1) / var
+        ok2 = two.converged & np.all(np.abs(two.force_n) >= s.min_force_n, axis=1)
+        if not np.any(ok2):
+            return Evidence(chi0, single)
+        chi2 = np.where(ok2, chi2, np.inf)
+        j = int(np.argmin(chi2))
+        double = Hypothesis(tuple(int(x) for x in two.links[j]), tuple(int(x) for x in two.side[j]), chi0,
+                            float(chi2[j]), tuple(float(x) for x in two.force_n[j]))
+        return Evidence(chi0, single, double)

@@ -6,12 +6,12 @@ optional fixed components; equations and signs: docs/geometric-mechanics.md.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
 
-from oal_description.chain import Chain, FrameSpec, check_joint_angles, link_shape_velocity, parse_frame
+from oal_description.chain import Chain, FrameSpec, check_joint_angles, link_shape_velocity
 from oal_gait.mechanics.rft import CoulombFriction, GroundModel, ViscousDrag
 
 AXES = ("x", "y", "theta")
@@ -433,22 +433,6 @@ def solve_body_velocity(
         if not np.all(np.isfinite(offset)):
             raise ValueError("frame offset contains NaN or infinite values")
     t, batch = _element_terms(chain, r, rdot, frame, offset)
-    return _solve_terms(chain, ground, t, batch, fixed_t, tol=tol, max_iter=max_iter, strict=strict, xi0=xi0)
-
-
-def _solve_terms(
-    chain: Chain,
-    ground: GroundModel,
-    t: _Terms,
-    batch: tuple[int, ...],
-    fixed_t: tuple[str, ...],
-    *,
-    tol: float,
-    max_iter: int,
-    strict: bool,
-    xi0: np.ndarray | None,
-) -> BalanceSolution:
-    """The balance of prepared element terms (one flat batch, reshaped to ``batch``)."""
     n = int(np.prod(batch, dtype=int))
     free = [i for i, a in enumerate(AXES) if a not in fixed_t]
     fixed_idx = [AXES.index(a) for a in fixed_t]
@@ -493,67 +477,4 @@ def _solve_terms(
         residual=res.reshape(batch),
         converged=converged.reshape(batch),
         iterations=iters,
-    )
-
-
-def _concat_terms(parts: list[_Terms]) -> _Terms:
-    """Terms of several batches side by side (batch axis last)."""
-    if len(parts) == 1:
-        return parts[0]
-    def cat(name: str) -> np.ndarray:
-        return np.concatenate([getattr(p, name) for p in parts], axis=-1)
-
-    return _Terms(cat("c"), cat("s"), cat("alpha"), cat("beta"), cat("h"), parts[0].offsets, parts[0].lengths)
-
-
-def solve_body_velocity_frames(
-    chain: Chain,
-    ground: GroundModel,
-    r: np.ndarray,
-    rdot: np.ndarray,
-    frames: Sequence[str | FrameSpec],
-    fixed: Iterable[str] | str = (),
-    *,
-    offset: np.ndarray | None = None,
-    tol: float = 1e-12,
-    max_iter: int = 40,
-    strict: bool = True,
-    xi0: np.ndarray | None = None,
-) -> BalanceSolution:
-    """:func:`solve_body_velocity` of B problems (r, rdot (B, L-1)), each in its own frame, in one Newton
-    run (a solve's cost is mostly per iteration, not per problem). ``offset`` (B,) as there; xi (B, 3)
-    of each problem's frame."""
-    fixed_t = check_fixed(fixed)
-    if not isinstance(ground, ViscousDrag | CoulombFriction):
-        raise TypeError(f"ground must be ViscousDrag or CoulombFriction, got {type(ground).__name__}")
-    r = check_joint_angles(chain, np.atleast_2d(r))
-    rdot = check_joint_angles(chain, np.atleast_2d(rdot), "joint velocities")
-    r, rdot = np.broadcast_arrays(r, rdot)
-    if r.ndim != 2 or len(frames) != r.shape[0]:
-        raise ValueError(f"need one frame per problem: {len(frames)} frames for shapes of shape {r.shape}")
-    offs = np.zeros(r.shape[0]) if offset is None else np.broadcast_to(np.asarray(offset, dtype=float),
-                                                                          (r.shape[0],))
-    if not np.all(np.isfinite(offs)):
-        raise ValueError("frame offset contains NaN or infinite values")
-    specs = [parse_frame(f, chain.n_links) for f in frames]
-    names = [f.name for f in specs]
-    order: list[int] = []
-    parts: list[_Terms] = []
-    for name in dict.fromkeys(names):
-        idx = [i for i, n in enumerate(names) if n == name]
-        tt, _ = _element_terms(chain, r[idx], rdot[idx], specs[idx[0]], offs[idx])
-        parts.append(tt)
-        order.extend(idx)
-    t = _concat_terms(parts)
-    perm = np.argsort(np.asarray(order))
-    start = None if xi0 is None else np.broadcast_to(np.asarray(xi0, dtype=float), (r.shape[0], 3))[order]
-    sol = _solve_terms(chain, ground, t, (r.shape[0],), fixed_t, tol=tol, max_iter=max_iter, strict=strict,
-                       xi0=start)
-    return BalanceSolution(
-        xi=sol.xi[perm],
-        reaction=sol.reaction[perm],
-        fixed=sol.fixed,
-        residual=None if sol.residual is None else sol.residual[perm],
-        converged=None if sol.converged is None else sol.converged[perm],
-        iterations=sol.iterations,
     )

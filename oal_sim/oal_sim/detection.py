@@ -1,0 +1,299 @@
+"""Contact detection measured against the simulator's true contacts (oal_sim.world), not perception's model.
+
+A trial of an open-loop gait runs on the World; the servos' present load is read through the AX-12A
+register model (oal_driver.mock.load_register, config/servo_load.yaml) and their positions are quantised
+to ticks, as the driver's joint_states carry them; ProprioPerception (and, for comparison, LabPerception on
+the World's markers) is fed every step. Truth: the World's post contacts that carry force, per link and
+side. Metrics (docs/perception.md):
+
+- an event is a maximal run of steps in which a link touches a post on one side (gaps up to
+  ``merge_gap_s`` merged); it is detected when a percept within ``window_s`` of its start reports that
+  link and side; latency = the first such percept's time minus the event's start;
+- a false alarm is a reported (link, side) that appears in a percept while no true contact of that link
+  and side was present in the last ``window_s``; counted per gait cycle and per perception update.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field, replace
+from functools import partial
+from typing import Any
+
+import numpy as np
+
+from oal_control.perception.lab import LabPerception
+from oal_control.perception.proprio import (
+    ContactTracker,
+    Evidence,
+    ProprioPerception,
+    ProprioSettings,
+    decide,
+)
+from oal_control.perception.types import Percept
+from oal_description.arena import load_arena
+from oal_description.robot import Robot, load_robot
+from oal_driver.mock.load_register import LoadNoise, LoadRegisterModel, load_noise
+from oal_driver.protocol.units import RAD_PER_TICK
+from oal_gait.gaits.library import find_gait
+from oal_sim.cluster import map_ordered
+from oal_sim.contacts import POST
+from oal_sim.lcp import ContactSolveError
+from oal_sim.study import PhaseShifted
+from oal_sim.world import ShapeDrive, TrialRecord, World, WorldError, simulate_gait
+
+#: "links 1 to 3" of the issue in the paper's numbering (i0 = 1 is the head): 0-based indices 0, 1, 2.
+LINKS_OF_INTEREST = (0, 1, 2)
+WINDOW_S = 0.25
+MERGE_GAP_S = 0.1
+GAITS = ("head_contact_left_ellipse", "refined_link1_left", "refined_link2_left", "travelling_wave",
+         "sparse_ellipse")
+ARENAS = ("sparse_posts", "dense_posts")
+
+
+@dataclass(frozen=True)
+class Event:
+    """One true contact: link (0-based), side (+1 post on the link's left), start and end times (s)."""
+
+    link: int
+    side: int
+    t0: float
+    t1: float
+    peak_n: float = 0.0  # the largest force of the contact (N)
+
+
+@dataclass(frozen=True)
+class Case:
+    """One trial: a gait started at a phase in a seeded arena."""
+
+    gait: str
+    arena: str
+    seed: int
+    start_phase: float
+    cycles: int = 3
+    period_s: float = 4.0
+    steps_per_cycle: int = 100
+
+
+@dataclass
+class CaseResult:
+    case: Case
+    updates: int
+    sim_cycles: float  # gait cycles simulated (ramp included)
+    events: list[Event]
+    latency: dict[str, list[float | None]]  # per source: each event's latency (None = missed)
+    false_alarms: dict[str, int]
+    error: str | None = None
+    proprio_s: float = 0.0  # wall time of proprioceptive perception (s)
+    trace: list[tuple[float, str, Evidence | None]] = field(default_factory=list)  # per update, for replays
+
+
+def _side(u: np.ndarray, point: np.ndarray, centre: np.ndarray) -> int:
+    rel = centre - point
+    return 1 if u[0] * rel[1] - u[1] * rel[0] >= 0.0 else -1
+
+
+def true_events(rec: TrialRecord, posts: np.ndarray, merge_gap_s: float = MERGE_GAP_S) -> list[Event]:
+    """The World's post contacts carrying force, as events per (link, side); step k is dated rec.t[k + 1]."""
+    runs: dict[tuple[int, int], list[tuple[float, float]]] = {}
+    for k, c in enumerate(rec.contacts):
+        t = float(rec.t[k + 1])
+        keys: dict[tuple[int, int], float] = {}
+        for link1, kind, ob, pt, f in zip(c["link"], c["kind"], c["obstacle"], c["point"], c["force"],
+                                          strict=True):
+            if int(kind) != POST:
+                continue
+            li = int(link1) - 1
+            h = rec.links[k, li, 2]
+            key = (li, _side(np.array([math.cos(h), math.sin(h)]), np.asarray(pt), posts[int(ob)]))
+            keys[key] = keys.get(key, 0.0) + float(f)
+        for key, f in keys.items():
+            runs.setdefault(key, []).append((t, f))
+    events = []
+    for (li, side), samples in runs.items():
+        start = prev = samples[0][0]
+        peak = 0.0
+        for t, f in samples:
+            if t - prev > merge_gap_s + 1e-9:
+                events.append(Event(li, side, start, prev, peak))
+                start, peak = t, 0.0
+            prev, peak = t, max(peak, f)
+        events.append(Event(li, side, start, prev, peak))
+    return sorted(events, key=lambda e: (e.t0, e.link))
+
+
+def score(events: Sequence[Event], percepts: Sequence[Percept], window_s: float = WINDOW_S
+          ) -> tuple[list[float | None], int]:
+    """Each event's latency (None: not detected within window_s) and the false alarms of the percepts."""
+    lat: list[float | None] = []
+    for e in events:
+        hit = None
+        for p in percepts:
+            if e.t0 - 1e-9 <= p.t <= e.t0 + window_s + 1e-9 and any(
+                    c.link == e.link and c.side == e.side for c in p.contacts):
+                hit = p.t - e.t0
+                break
+        lat.append(hit)
+    false = 0
+    before: set[tuple[int, int]] = set()
+    for p in percepts:
+        now = {(c.link, c.side) for c in p.contacts}
+        for key in now - before:
+            if not any(e.link == key[0] and e.side == key[1] and e.t0 - window_s - 1e-9 <= p.t
+                       <= e.t1 + window_s + 1e-9 for e in events):
+                false += 1
+        before = now
+    return lat, false
+
+
+def run_case(case: Case, noise: LoadNoise | None = None, settings: ProprioSettings | None = None,
+             lab: bool = True) -> CaseResult:
+    """Simulate one case and measure proprioceptive (and lab) detection against the World's contacts."""
+    import time
+
+    robot = load_robot()
+    arena = load_arena(case.arena, robot, seed=case.seed)
+    gait = PhaseShifted(find_gait(case.gait).evaluator(), case.start_phase)
+    ramp = 0.5 * case.period_s
+    drive = ShapeDrive(gait, case.period_s, 1.0, ramp)
+    try:
+        world = World(robot, arena, start_pose=arena.start_pose)
+        rec = simulate_gait(world, drive, case.cycles, case.steps_per_cycle, exact_clearance=False)
+    except (WorldError, ContactSolveError) as exc:
+        return CaseResult(case, 0, 0.0, [], {}, {}, error=str(exc))
+    assert rec.joint_torque is not None
+    events = true_events(rec, arena.posts)
+    loads = LoadRegisterModel.for_robot(robot, noise, seed=case.seed * 7919 + len(case.gait))
+    proprio = ProprioPerception(robot, settings)
+    t0 = time.perf_counter()
+    pp, trace = feed_proprio(robot, proprio, loads, rec, drive)
+    wall = time.perf_counter() - t0
+    latency: dict[str, list[float | None]] = {}
+    false: dict[str, int] = {}
+    latency["proprioceptive"], false["proprioceptive"] = score(events, pp)
+    if lab:
+        lp = LabPerception(robot, arena)
+        markers = world.markers_at(rec.r, rec.pose)
+        lab_percepts = [lp.update(float(rec.t[k + 1]), markers[k + 1], True)
+                        for k in range(len(rec.contacts))]
+        latency["lab"], false["lab"] = score(events, lab_percepts)
+    n = len(rec.contacts)
+    return CaseResult(case, n, float(rec.t[-1] - rec.t[0]) / case.period_s, events, latency, false,
+                      proprio_s=wall, trace=trace)
+
+
+def feed_proprio(robot: Robot, proprio: ProprioPerception, loads: LoadRegisterModel, rec: TrialRecord,
+                 drive: ShapeDrive) -> tuple[list[Percept], list[tuple[float, str, Evidence | None]]]:
+    """Percepts of every step (goal = the gait's angles, position in ticks, load through the register)
+    and each update's evidence (for :func:`replay`)."""
+    assert rec.joint_torque is not None
+    out, trace = [], []
+    for k in range(len(rec.contacts)):
+        t = float(rec.t[k + 1])
+        goal = drive.angles(np.array(t))
+        position = np.rint(rec.r[k + 1] / RAD_PER_TICK) * RAD_PER_TICK
+        load = loads.effort_nm(rec.joint_torque[k], robot.actuator.torque_limit)
+        out.append(proprio.update(t, goal, position, load))
+        trace.append((t, proprio.last_kind, proprio.last_evidence))
+    return out, trace
+
+
+def replay(trace: Sequence[tuple[float, str, Evidence | None]], settings: ProprioSettings) -> list[Percept]:
+    """The percepts ProprioPerception would give with other decision settings, from recorded evidence
+    (the evidence's own figures -- noise, floor, points -- stay those of the run)."""
+    tracker = ContactTracker(settings.confirm, settings.window)
+    out = []
+    for t, kind, ev in trace:
+        if kind == "reset":
+            tracker.reset()
+        elif kind == "evidence" and ev is not None:
+            tracker.update(t, decide(ev, settings))
+        contacts = tracker.contacts if kind != "reset" else ()
+        out.append(Percept(t=t, contacts=contacts, posts_ahead=np.zeros((0, 2)), clearance=None,
+                           valid=kind != "reset", source="proprioceptive"))
+    return out
+
+
+def rescore(results: Sequence[CaseResult], settings: ProprioSettings) -> list[CaseResult]:
+    """The results with proprioception's latencies and false alarms replayed under ``settings``."""
+    out = []
+    for r in results:
+        if r.error is not None:
+            out.append(r)
+            continue
+        lat, fa = score(r.events, replay(r.trace, settings))
+        out.append(replace(r, latency={**r.latency, "proprioceptive": lat},
+                           false_alarms={**r.false_alarms, "proprioceptive": fa}))
+    return out
+
+
+def cases(arenas: Sequence[str], seeds: Sequence[int], gaits: Sequence[str], cycles: int, period_s: float,
+          steps_per_cycle: int) -> list[Case]:
+    """Every gait in every seeded arena; the start phase drawn from the seed (the same for every gait)."""
+    out: list[Case] = []
+    for a in arenas:
+        for s in seeds:
+            phase = float(np.random.default_rng([20, s]).uniform(0.0, 1.0))
+            out.extend(Case(g, a, s, phase, cycles, period_s, steps_per_cycle) for g in gaits)
+    return out
+
+
+def _run(case: Case, noise: LoadNoise | None, lab: bool) -> CaseResult:
+    return run_case(case, noise, lab=lab)
+
+
+def run_cases(items: Sequence[Case], noise: LoadNoise | None = None, jobs: int = 1, lab: bool = True
+              ) -> list[CaseResult]:
+    return map_ordered(partial(_run, noise=noise, lab=lab), items, workers=jobs, label="sim-detect")
+
+
+def _rate(lat: Sequence[float | None]) -> float | None:
+    return sum(x is not None for x in lat) / len(lat) if lat else None
+
+
+def summarize(results: Sequence[CaseResult], links: Sequence[int] = LINKS_OF_INTEREST,
+              window_s: float = WINDOW_S) -> dict[str, Any]:
+    """Per source and arena: detection rate within window_s on ``links``, latency, false alarms per cycle."""
+    out: dict[str, Any] = {"window_s": window_s, "links_0_based": list(links),
+                           "links_paper_i0": [k + 1 for k in links], "per_arena": {}}
+    arenas = sorted({r.case.arena for r in results})
+    sources = sorted({s for r in results for s in r.latency})
+    for a in [*arenas, "all"]:
+        rows = [r for r in results if (a == "all" or r.case.arena == a) and r.error is None]
+        entry: dict[str, Any] = {"trials": len(rows), "failed": sum(r.error is not None for r in results
+                                                                  if a in ("all", r.case.arena))}
+        cycles = sum(r.sim_cycles for r in rows)
+        updates = sum(r.updates for r in rows)
+        for src in sources:
+            lat = [x for r in rows for e, x in zip(r.events, r.latency.get(src, []), strict=True)
+                   if e.link in links]
+            lat_all = [x for r in rows for x in r.latency.get(src, [])]
+            hits = sorted(x for x in lat if x is not None)
+            fa = sum(r.false_alarms.get(src, 0) for r in rows)
+            entry[src] = {
+                "events": len(lat),
+                "detected": len(hits),
+                "detection_rate": _rate(lat),
+                "detection_rate_all_links": _rate(lat_all),
+                "events_all_links": len(lat_all),
+                "latency_median_s": float(np.median(hits)) if hits else None,
+                "latency_p90_s": float(np.percentile(hits, 90)) if hits else None,
+                "false_alarms": fa,
+                "false_alarms_per_gait_cycle": fa / cycles if cycles else None,
+                "false_alarms_per_update": fa / updates if updates else None,
+            }
+        entry["gait_cycles"] = cycles
+        entry["updates"] = updates
+        wall = sum(r.proprio_s for r in rows)
+        entry["proprio_ms_per_update"] = 1000.0 * wall / updates if updates else None
+        out["per_arena"][a] = entry
+    out["cases"] = [{**asdict(r.case), "error": r.error, "events": len(r.events),
+                     "false_alarms": r.false_alarms,
+                     "detected": {s: sum(x is not None for x in v) for s, v in r.latency.items()}}
+                    for r in results]
+    return out
+
+
+def default_noise() -> LoadNoise:
+    return load_noise()
