@@ -152,10 +152,12 @@ class GroundStatics:
         b, m = h.shape
         xi, lam = xi0.copy(), np.zeros((b, m))
         gr = self.ground
-        if isinstance(gr, CoulombFriction) and gr.eps < SMOOTH_EPS_M_S:
-            smooth = CoulombFriction(gr.mu_t, gr.mu_n, SMOOTH_EPS_M_S)
-            xi, lam, _ = self._newton(sh, g, h, xi, lam, smooth, SMOOTH_ITER)
-        xi, lam, norm = self._newton(sh, g, h, xi, lam, gr, NEWTON_ITER)
+        with np.errstate(over="ignore", invalid="ignore"):  # a diverging trial step is rejected, not raised
+            if isinstance(gr, CoulombFriction) and gr.eps < SMOOTH_EPS_M_S:
+                smooth = CoulombFriction(gr.mu_t, gr.mu_n, SMOOTH_EPS_M_S)
+                xi, lam, _ = self._newton(sh, g, h, xi, lam, smooth, SMOOTH_ITER)
+            xi, lam, norm = self._newton(sh, g, h, xi, lam, gr, NEWTON_ITER)
+        norm = np.where(np.isfinite(norm), norm, np.inf)
         f, _, _ = self._forces(sh, xi, False)
         return xi, lam, f, norm <= CONVERGED
 
@@ -187,7 +189,8 @@ class GroundStatics:
                 xt = xi[act] + alpha[:, None] * step[:, :3]
                 lt = lam[act] + alpha[:, None] * step[:, 3:]
                 rt, _ = self._residual(sh, ga, ha, xt, lt, False, ground)
-                ok = np.sum((rt / scale) ** 2, axis=1) <= (1.0 - 1e-4 * alpha) * m0
+                mt = np.sum((rt / scale) ** 2, axis=1)
+                ok = np.isfinite(mt) & (mt <= (1.0 - 1e-4 * alpha) * m0)
                 if np.all(ok):
                     break
                 alpha = np.where(ok, alpha, 0.5 * alpha)

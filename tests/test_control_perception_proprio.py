@@ -1,0 +1,80 @@
+"""Proprioceptive perception: its quasi-static model against independent solvers, its detection against the
+simulator's true contacts, and its bad inputs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from oal_control.perception.proprio import ProprioError, ProprioPerception, ProprioSettings
+from oal_control.perception.statics import GroundStatics
+from oal_description.arena import load_arena
+from oal_description.robot import load_robot
+from oal_gait.gaits.library import find_gait
+from oal_gait.mechanics.balance import solve_body_velocity
+from oal_sim.detection import Case, run_case
+from oal_sim.world import ShapeDrive, World, simulate_gait
+
+ROBOT = load_robot()
+
+
+def test_free_ground_torques_match_the_simulators_servo_torques() -> None:
+    # the World solves its own convex program (oal_sim.quasistatic); its servo torques on free ground are
+    # the ground forces' moments the perception model computes from the actual shape and rates
+    gait = find_gait("head_contact_left_ellipse")
+    drive = ShapeDrive(gait.evaluator(), 4.0, 1.0, 0.0)
+    world = World(ROBOT, load_arena("free", ROBOT), r0=drive.angles(np.array(0.0)))
+    rec = simulate_gait(world, drive, 1, 40, exact_clearance=False)
+    assert rec.joint_torque is not None
+    st = GroundStatics(ROBOT)
+    dt = np.diff(rec.t)
+    for k in (5, 15, 25, 35):
+        mid = 0.5 * (rec.r[k] + rec.r[k + 1])
+        rate = (rec.r[k + 1] - rec.r[k]) / dt[k]
+        np.testing.assert_allclose(st.free(mid, rate), rec.joint_torque[k], atol=2e-4)
+    assert np.max(np.abs(rec.joint_torque)) > 0.05  # the torques compared are not trivially small
+
+
+def test_a_held_point_gives_the_balance_solvers_reaction() -> None:
+    # oal_gait's force balance with the link frame's lateral velocity fixed (the paper's V1 model)
+    st = GroundStatics(ROBOT)
+    r = np.array([0.5, -0.4, 0.3, 0.1, -0.3, 0.4])
+    rd = np.array([0.3, 0.4, -0.2, 0.5, 0.1, -0.3])
+    links, offs = np.array([[0], [2], [5]]), np.array([[0.01], [0.0], [-0.03]])
+    held = st.held(r, rd, links, offs)
+    assert held.converged.all()
+    for b in range(3):
+        sol = solve_body_velocity(st.chain, st.ground, r, rd, f"link:{links[b, 0] + 1}", fixed=("y",),
+                                  offset=np.array(offs[b, 0]))
+        assert held.force_n[b, 0] == pytest.approx(float(sol.reaction[0]) * st.weight_per_m, rel=1e-6)
+
+
+def test_head_contacts_detected_against_the_worlds_contacts() -> None:
+    # one post beside the head (config/arenas/single_post.yaml), the head-contact gait, one cycle after the
+    # ramp; truth = the World's post contacts that carry force; loads through the AX-12A register model
+    from oal_driver.mock.load_register import load_noise
+
+    case = Case("head_contact_left_ellipse", "single_post", 0, 0.0, cycles=1)
+    res = run_case(case, load_noise(), lab=False)
+    assert res.error is None
+    head = [(e, lat) for e, lat in zip(res.events, res.latency["proprioceptive"], strict=True) if e.link == 0]
+    assert len(head) == 2 and {e.side for e, _ in head} == {1, -1}  # the head meets the post on both sides
+    assert all(lat is not None and lat <= 0.25 for _, lat in head)
+    assert res.false_alarms["proprioceptive"] == 0
+
+
+def test_stale_joint_states_are_invalid_and_bad_inputs_one_clear_line() -> None:
+    pp = ProprioPerception(ROBOT, ProprioSettings(stale_s=0.2))
+    z = np.zeros(6)
+    assert not pp.update(0.0, z, z, z).valid  # nothing to difference yet
+    assert pp.update(0.04, z + 0.01, z, z).valid
+    assert not pp.update(1.0, z + 0.02, z, z).valid  # 0.96 s since the last joint states
+    with pytest.raises(ProprioError, match=r"load of yaw joint 3 \(joint_5\) is \+1\.6 N m, beyond") as info:
+        pp.update(1.04, z, z, np.array([0.0, 0.0, 1.6, 0.0, 0.0, 0.0]))
+    assert "\n" not in str(info.value)
+    with pytest.raises(ProprioError, match="must have 6 yaw joint values"):
+        pp.update(1.08, np.zeros(5), z, z)
+    with pytest.raises(ProprioError, match="NaN or infinite"):
+        pp.update(1.08, z, np.full(6, np.nan), z)
+    with pytest.raises(ProprioError, match="chi2_floor"):
+        ProprioSettings(chi2_floor=50.0, chi2_free=40.0)
