@@ -123,15 +123,17 @@ def true_events(rec: TrialRecord, posts: np.ndarray, merge_gap_s: float = MERGE_
     return sorted(events, key=lambda e: (e.t0, e.link))
 
 
-def score(events: Sequence[Event], percepts: Sequence[Percept], window_s: float = WINDOW_S
-          ) -> tuple[list[float | None], int]:
-    """Each event's latency (None: not detected within window_s) and the false alarms of the percepts."""
+def score(events: Sequence[Event], percepts: Sequence[Percept], window_s: float = WINDOW_S,
+          link_tolerance: int = 0) -> tuple[list[float | None], int]:
+    """Each event's latency (None: not detected within window_s) and the false alarms of the percepts;
+    ``link_tolerance`` 1 lets a report on a neighbouring link (same side) count as that link's."""
     lat: list[float | None] = []
+    tol = link_tolerance
     for e in events:
         hit = None
         for p in percepts:
             if e.t0 - 1e-9 <= p.t <= e.t0 + window_s + 1e-9 and any(
-                    c.link == e.link and c.side == e.side for c in p.contacts):
+                    abs(c.link - e.link) <= tol and c.side == e.side for c in p.contacts):
                 hit = p.t - e.t0
                 break
         lat.append(hit)
@@ -140,7 +142,7 @@ def score(events: Sequence[Event], percepts: Sequence[Percept], window_s: float 
     for p in percepts:
         now = {(c.link, c.side) for c in p.contacts}
         for key in now - before:
-            if not any(e.link == key[0] and e.side == key[1] and e.t0 - window_s - 1e-9 <= p.t
+            if not any(abs(e.link - key[0]) <= tol and e.side == key[1] and e.t0 - window_s - 1e-9 <= p.t
                        <= e.t1 + window_s + 1e-9 for e in events):
                 false += 1
         before = now
@@ -172,6 +174,7 @@ def run_case(case: Case, noise: LoadNoise | None = None, settings: ProprioSettin
     latency: dict[str, list[float | None]] = {}
     false: dict[str, int] = {}
     latency["proprioceptive"], false["proprioceptive"] = score(events, pp)
+    latency["proprioceptive_pm1"], false["proprioceptive_pm1"] = score(events, pp, link_tolerance=1)
     if lab:
         lp = LabPerception(robot, arena)
         markers = world.markers_at(rec.r, rec.pose)
@@ -222,9 +225,11 @@ def rescore(results: Sequence[CaseResult], settings: ProprioSettings) -> list[Ca
         if r.error is not None:
             out.append(r)
             continue
-        lat, fa = score(r.events, replay(r.trace, settings))
-        out.append(replace(r, latency={**r.latency, "proprioceptive": lat},
-                           false_alarms={**r.false_alarms, "proprioceptive": fa}))
+        pp = replay(r.trace, settings)
+        lat, fa = score(r.events, pp)
+        lat1, fa1 = score(r.events, pp, link_tolerance=1)
+        out.append(replace(r, latency={**r.latency, "proprioceptive": lat, "proprioceptive_pm1": lat1},
+                           false_alarms={**r.false_alarms, "proprioceptive": fa, "proprioceptive_pm1": fa1}))
     return out
 
 
@@ -239,13 +244,14 @@ def cases(arenas: Sequence[str], seeds: Sequence[int], gaits: Sequence[str], cyc
     return out
 
 
-def _run(case: Case, noise: LoadNoise | None, lab: bool) -> CaseResult:
-    return run_case(case, noise, lab=lab)
+def _run(case: Case, noise: LoadNoise | None, lab: bool, settings: ProprioSettings | None) -> CaseResult:
+    return run_case(case, noise, settings, lab=lab)
 
 
-def run_cases(items: Sequence[Case], noise: LoadNoise | None = None, jobs: int = 1, lab: bool = True
-              ) -> list[CaseResult]:
-    return map_ordered(partial(_run, noise=noise, lab=lab), items, workers=jobs, label="sim-detect")
+def run_cases(items: Sequence[Case], noise: LoadNoise | None = None, jobs: int = 1, lab: bool = True,
+              settings: ProprioSettings | None = None) -> list[CaseResult]:
+    return map_ordered(partial(_run, noise=noise, lab=lab, settings=settings), items, workers=jobs,
+                       label="sim-detect")
 
 
 def _rate(lat: Sequence[float | None]) -> float | None:

@@ -14,11 +14,11 @@ docs/perception.md.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from oal_control.perception.statics import GroundStatics
+from oal_control.perception.statics import GroundStatics, Shape
 from oal_control.perception.types import Percept, SensedContact
 from oal_description.robot import Robot
 
@@ -37,13 +37,14 @@ class ProprioSettings:
     load_sd_nm: float = 0.0136  # present load: noise 8, offset 4 units of 1.5/1023 N m (servo_load.yaml)
     model_sd_nm: float = 0.01  # quasi-static free-ground prediction error (measured: docs/perception.md)
     chi2_free: float = 40.0  # sum over joints of (residual / sd)^2 beyond which free ground is rejected
-    chi2_floor: float = 12.0  # below this the post hypotheses are not even computed (<= chi2_free)
+    chi2_floor: float | None = None  # hypotheses computed above this (default chi2_free; lower for replays)
     explained: float = 0.5  # a hypothesis must leave at most this fraction of the free residual
     min_force_n: float = 0.05  # the smallest post force believed (N)
     confirm: int = 2  # updates of the last ``window`` a contact must be in before it is reported
     window: int = 4
     second_post: float = 0.5  # a second post must cut the best single-post chi-square by this factor
-    pair_candidates: int = 6  # pairs are formed from this many best single-post hypotheses
+    pair_candidates: int = 6  # more posts are sought among this many best single-post points
+    max_posts: int = 3  # the most posts a hypothesis holds
     stale_s: float = 0.25  # joint states older than this: valid=False
     min_rate_rad_s: float = 0.05  # commanded shape speed below which torques carry no contact information
     points_per_link: int = 3  # contact points tried along each link
@@ -52,13 +53,15 @@ class ProprioSettings:
         for name in ("load_sd_nm", "model_sd_nm", "chi2_free", "chi2_floor", "explained", "min_force_n",
                      "stale_s", "min_rate_rad_s", "second_post"):
             v = getattr(self, name)
+            if v is None and name == "chi2_floor":
+                continue
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
                 raise ProprioError(f"proprio settings: {name} must be a finite number >= 0, got {v!r}")
-        for name in ("confirm", "window", "points_per_link", "pair_candidates"):
+        for name in ("confirm", "window", "points_per_link", "pair_candidates", "max_posts"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ProprioError(f"proprio settings: {name} must be an integer >= 1, got {v!r}")
-        if self.chi2_floor > self.chi2_free:
+        if self.chi2_floor is not None and self.chi2_floor > self.chi2_free:
             raise ProprioError(f"proprio settings: chi2_floor {self.chi2_floor} must not exceed chi2_free "
                                f"{self.chi2_free}")
 
@@ -72,31 +75,34 @@ class Hypothesis:
     chi2_free: float  # of the free-ground prediction
     chi2: float  # of this hypothesis
     force_n: tuple[float, ...]  # each post's force along its link's left normal
+    points: tuple[int, ...] = ()  # indices of the candidate points held (ProprioPerception's grid)
 
 
 @dataclass(frozen=True)
 class Evidence:
-    """What one update's torques say: free ground's chi-square and the best one- and two-post hypotheses."""
+    """What one update's torques say: free ground's chi-square, the best hypotheses with 1, 2, ... posts."""
 
     chi2_free: float
-    single: Hypothesis | None = None
-    double: Hypothesis | None = None
+    best: tuple[Hypothesis, ...] = ()
 
 
 NO_CONTACT: tuple[int, ...] = ()
+#: Twice the chi-square expected of noise alone on the six joints: a fit this good needs no more posts.
+NOISE_CHI2 = 12.0
 
 
 def decide(ev: Evidence, s: ProprioSettings) -> Hypothesis:
     """The contacts an update's evidence supports: none unless free ground is rejected (chi2_free) and a
-    hypothesis explains the residual (its chi-square at most ``explained`` of free ground's); two posts
-    only if they cut the best single post's chi-square by ``second_post``; posts weaker than
-    ``min_force_n`` are not believed."""
+    hypothesis explains the residual (its chi-square at most ``explained`` of free ground's); one more post
+    only if it cuts the chi-square by ``second_post``; posts weaker than ``min_force_n`` are not believed."""
     none = Hypothesis(NO_CONTACT, NO_CONTACT, ev.chi2_free, ev.chi2_free, ())
-    if ev.chi2_free <= s.chi2_free or ev.single is None:
+    if ev.chi2_free <= s.chi2_free or not ev.best:
         return none
-    best = ev.single
-    if ev.double is not None and ev.double.chi2 < s.second_post * best.chi2:
-        best = ev.double
+    best = ev.best[0]
+    for more in ev.best[1: s.max_posts]:
+        if more.chi2 >= s.second_post * best.chi2:
+            break
+        best = more
     if best.chi2 > s.explained * ev.chi2_free or min(abs(f) for f in best.force_n) < s.min_force_n:
         return none
     return best
@@ -151,6 +157,7 @@ class ProprioPerception:
         k = self.settings.points_per_link
         frac = 0.5 - (np.arange(k) + 0.5) / k  # contact points evenly along each link
         self._links = np.repeat(np.arange(ll.size), k)
+        self._var = self.settings.load_sd_nm ** 2 + self.settings.model_sd_nm ** 2
         self._points = (ll[:, None] * frac[None, :]).reshape(-1)
         self._prev: tuple[float, np.ndarray] | None = None
         self.tracker = ContactTracker(self.settings.confirm, self.settings.window)
@@ -236,41 +243,55 @@ class ProprioPerception:
         self.tracker.update(t, hyp)
         return self._percept(t, valid=True)
 
-    def evidence(self, pos: np.ndarray, rate: np.ndarray, tau: np.ndarray) -> Evidence:
-        """Chi-squares of free ground, of the best post on one link and of the best two posts (two links)."""
+    def _fit(self, pos: np.ndarray, rate: np.ndarray, tau: np.ndarray, sh: Shape, sets: list[tuple[int, ...]]
+             ) -> Hypothesis | None:
+        """The best of hypotheses with posts at the candidate points ``sets`` (each a tuple of indices into
+        the points along the links), or None if none converges with every post believable."""
         s = self.settings
         lim = self.tau_limit_nm
-        var = s.load_sd_nm ** 2 + s.model_sd_nm ** 2
+        idx = np.array(sets)
+        held = self.statics.held(pos, rate, self._links[idx], self._points[idx], shape=sh)
+        chi = np.sum((tau[None, :] - np.clip(held.torque_nm, -lim, lim)) ** 2, axis=1) / self._var
+        ok = held.converged & np.all(np.abs(held.force_n) >= s.min_force_n, axis=1)
+        if not np.any(ok):
+            return None
+        j = int(np.argmin(np.where(ok, chi, np.inf)))
+        return Hypothesis(tuple(int(x) for x in held.links[j]), tuple(int(x) for x in held.side[j]), 0.0,
+                          float(chi[j]), tuple(float(x) for x in held.force_n[j]), sets[j])
+
+    def evidence(self, pos: np.ndarray, rate: np.ndarray, tau: np.ndarray) -> Evidence:
+        """Chi-squares of free ground and of the best hypotheses with 1 .. ``max_posts`` posts: every point
+        for one post, then each best set grown by one of the ``pair_candidates`` best single points on
+        another link (greedy)."""
+        s = self.settings
         st = self.statics
         sh = st.shape(pos, rate)
-        free = np.clip(st.free(pos, rate), -lim, lim)
-        chi0 = float(np.sum((tau - free) ** 2) / var)
-        if chi0 <= s.chi2_floor:
+        free = np.clip(st.free(pos, rate), -self.tau_limit_nm, self.tau_limit_nm)
+        chi0 = float(np.sum((tau - free) ** 2) / self._var)
+        if chi0 <= (s.chi2_free if s.chi2_floor is None else s.chi2_floor):
             return Evidence(chi0)
+        lim = self.tau_limit_nm
         one = st.held(pos, rate, self._links[:, None], self._points[:, None], shape=sh)
-        chi1 = np.sum((tau[None, :] - np.clip(one.torque_nm, -lim, lim)) ** 2, axis=1) / var
+        chi1 = np.sum((tau[None, :] - np.clip(one.torque_nm, -lim, lim)) ** 2, axis=1) / self._var
         ok1 = one.converged & (np.abs(one.force_n[:, 0]) >= s.min_force_n)
         if not np.any(ok1):
             return Evidence(chi0)
         chi1 = np.where(ok1, chi1, np.inf)
         i = int(np.argmin(chi1))
-        single = Hypothesis((int(one.links[i, 0]),), (int(one.side[i, 0]),), chi0, float(chi1[i]),
-                            (float(one.force_n[i, 0]),))
-        # two posts: pairs of the best single-post hypotheses on different links
-        order = [j for j in np.argsort(chi1)[: s.pair_candidates].tolist() if np.isfinite(chi1[j])]
-        pairs = [(a, b) for n, a in enumerate(order) for b in order[n + 1:]
-                 if self._links[a] != self._links[b]]
-        if not pairs:
-            return Evidence(chi0, single)
-        ia, ib = np.array(pairs).T
-        two = st.held(pos, rate, np.stack([self._links[ia], self._links[ib]], axis=1),
-                      np.stack([self._points[ia], self._points[ib]], axis=1), shape=sh)
-        chi2 = np.sum((tau[None, :] - np.clip(two.torque_nm, -lim, lim)) ** 2, axis=1) / var
-        ok2 = two.converged & np.all(np.abs(two.force_n) >= s.min_force_n, axis=1)
-        if not np.any(ok2):
-            return Evidence(chi0, single)
-        chi2 = np.where(ok2, chi2, np.inf)
-        j = int(np.argmin(chi2))
-        double = Hypothesis(tuple(int(x) for x in two.links[j]), tuple(int(x) for x in two.side[j]), chi0,
-                            float(chi2[j]), tuple(float(x) for x in two.force_n[j]))
-        return Evidence(chi0, single, double)
+        best = [Hypothesis((int(self._links[i]),), (int(one.side[i, 0]),), chi0, float(chi1[i]),
+                           (float(one.force_n[i, 0]),), (i,))]
+        top = [j for j in np.argsort(chi1)[: s.pair_candidates].tolist() if np.isfinite(chi1[j])]
+        while len(best) < s.max_posts and best[-1].chi2 > NOISE_CHI2:  # not yet explained to the noise
+            sets: list[tuple[int, ...]]
+            if len(best) == 1:  # pairs among the best single points
+                sets = [(a, b) for n, a in enumerate(top) for b in top[n + 1:]
+                        if self._links[a] != self._links[b]]
+            else:  # the best set and one more point on a link it does not hold
+                held = best[-1].points
+                sets = [(*held, c) for c in top if self._links[c] not in {self._links[h] for h in held}]
+            nxt = self._fit(pos, rate, tau, sh, sets) if sets else None
+            if nxt is None:
+                break
+            best.append(replace(nxt, chi2_free=chi0))
+        return Evidence(chi0, tuple(best))
+

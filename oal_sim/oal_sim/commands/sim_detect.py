@@ -13,8 +13,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         description="Run open-loop gaits in seeded arenas on the simulator, read the servos' present load "
         "through the AX-12A register model (config/servo_load.yaml) and their positions in ticks, and "
         "measure ProprioPerception (and LabPerception on the simulated markers) against the World's "
-        "contacts: detection rate within --window s on links 1 to 3 (paper i0, head = 1), latency, false "
-        "alarms per gait cycle and per update (docs/perception.md).",
+        "contacts: detection rate within 0.25 s on links 1 to 3 (paper i0, head = 1), latency, false "
+        "alarms per gait cycle and per update; proprioceptive_pm1 also counts a report on a neighbouring "
+        "link (same side) as right (docs/perception.md).",
     )
     p.add_argument("--arenas", default="sparse_posts,dense_posts", help="comma-separated arena names")
     p.add_argument("--seeds", default="1-4", help="arena seeds, e.g. 1-4 or 1,3,7 (default 1-4)")
@@ -80,10 +81,10 @@ def run(args: argparse.Namespace) -> int:
         return 0
     print(f"contact detection on links {summary['links_paper_i0']} (paper i0, head = 1) within "
           f"{summary['window_s']} s; joint_states at {summary['update_hz']:g} Hz")
-    print(f"{'arena':14s} {'source':15s} {'events':>6s} {'rate':>6s} {'all links':>9s} {'lat med':>7s} "
+    print(f"{'arena':14s} {'source':18s} {'events':>6s} {'rate':>6s} {'all links':>9s} {'lat med':>7s} "
           f"{'lat p90':>7s} {'FA/cycle':>8s} {'FA/upd':>7s}")
     for arena, e in summary["per_arena"].items():
-        for src in ("proprioceptive", "lab"):
+        for src in ("proprioceptive", "proprioceptive_pm1", "lab"):
             if src not in e:
                 continue
             m = e[src]
@@ -91,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
             def f(x: float | None, d: int = 3) -> str:
                 return "-" if x is None else f"{x:.{d}f}"
 
-            print(f"{arena:14s} {src:15s} {m['events']:6d} {f(m['detection_rate'], 2):>6s} "
+            print(f"{arena:14s} {src:18s} {m['events']:6d} {f(m['detection_rate'], 2):>6s} "
                   f"{f(m['detection_rate_all_links'], 2):>9s} {f(m['latency_median_s'], 2):>7s} "
                   f"{f(m['latency_p90_s'], 2):>7s} {f(m['false_alarms_per_gait_cycle']):>8s} "
                   f"{f(m['false_alarms_per_update'], 4):>7s}")
