@@ -178,8 +178,9 @@ def test_joint_states_effort_is_the_simulated_joint_torque(which, request):
     demo = request.getfixturevalue(which)
     # the mock world's torques (truth CSV) reach joint_states through the servos' present load
     # register and the driver's units: each effort sample is one of the last torques the world sent
-    # before it (a few bus and driver cycles of lag; the stream can pause on a busy machine), to the
-    # register's 1.5/1023 N m
+    # before it (a few bus and driver cycles of lag; the stream can pause on a busy machine), read as
+    # the AX-12A reads it (config/servo_load.yaml: 1.5/1023 N m steps, a per-servo offset, read noise
+    # and a dead band): within the dead band plus 4 sd of offset and noise of it
     msgs = _read_bag(Path(demo["bag"]))
     states = msgs["/joint_states"]
     t_eff = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for _, m in states])
@@ -194,12 +195,16 @@ def test_joint_states_effort_is_the_simulated_joint_torque(which, request):
     assert len(names) == eff.shape[1] == 6
     inside = np.flatnonzero((t_eff > t_truth[0] + 0.1) & (t_eff < t_truth[-1]))
     assert np.max(np.abs(eff[inside])) > 0.05  # the servos carry load while the gait runs
+    from oal_driver.mock.load_register import load_noise
+
     quantum = 1.5 / 1023
+    n = load_noise()
+    band = quantum * (n.dead_band_units + 4.0 * (n.offset_sd_units + n.noise_sd_units) + 0.5) + 1e-4
     match = []
     for k in inside:
         last = np.searchsorted(t_truth, t_eff[k], side="right")
         recent = tau[max(0, last - 10) : last]  # the 10 torques sent last (100 ms of a running stream)
-        match.append(np.min(np.abs(recent - eff[k]), axis=0) <= 0.5 * quantum + 1e-4)
+        match.append(np.min(np.abs(recent - eff[k]), axis=0) <= band)
     assert np.mean(match) > 0.95, (
         f"{np.mean(match):.2f} of the effort samples match a recent simulated torque"
     )

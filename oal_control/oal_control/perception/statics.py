@@ -157,8 +157,8 @@ class GroundStatics:
                 smooth = CoulombFriction(gr.mu_t, gr.mu_n, SMOOTH_EPS_M_S)
                 xi, lam, _ = self._newton(sh, g, h, xi, lam, smooth, SMOOTH_ITER)
             xi, lam, norm = self._newton(sh, g, h, xi, lam, gr, NEWTON_ITER)
+            f, _, _ = self._forces(sh, xi, False)
         norm = np.where(np.isfinite(norm), norm, np.inf)
-        f, _, _ = self._forces(sh, xi, False)
         return xi, lam, f, norm <= CONVERGED
 
     def _newton(self, sh: Shape, g: np.ndarray, h: np.ndarray, xi: np.ndarray, lam: np.ndarray,
