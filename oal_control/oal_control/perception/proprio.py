@@ -38,13 +38,13 @@ class ProprioSettings:
     model_sd_nm: float = 0.01  # quasi-static free-ground prediction error (measured: docs/perception.md)
     chi2_free: float = 40.0  # sum over joints of (residual / sd)^2 beyond which free ground is rejected
     chi2_floor: float | None = None  # hypotheses computed above this (default chi2_free; lower for replays)
-    explained: float = 0.5  # a hypothesis must leave at most this fraction of the free residual
-    min_force_n: float = 0.05  # the smallest post force believed (N)
-    confirm: int = 2  # updates of the last ``window`` a contact must be in before it is reported
+    explained: float = 0.3  # a hypothesis must leave at most this fraction of the free residual
+    min_force_n: float = 0.3  # the smallest post force believed (N)
+    confirm: int = 3  # updates of the last ``window`` a contact must be in before it is reported
     window: int = 4
     second_post: float = 0.5  # a second post must cut the best single-post chi-square by this factor
     pair_candidates: int = 6  # more posts are sought among this many best single-post points
-    max_posts: int = 3  # the most posts a hypothesis holds
+    max_posts: int = 1  # the most posts a hypothesis holds (more: more detections, more false alarms)
     stale_s: float = 0.25  # joint states older than this: valid=False
     min_rate_rad_s: float = 0.05  # commanded shape speed below which torques carry no contact information
     points_per_link: int = 3  # contact points tried along each link

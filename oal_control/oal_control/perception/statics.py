@@ -24,9 +24,9 @@ from oal_description.chain import Chain, link_shape_velocity
 from oal_description.robot import Robot
 from oal_gait.mechanics.rft import CoulombFriction, GroundModel
 
-NEWTON_TOL = 1e-9  # residual (N, N m) of the balance, relative to the body's friction force
+NEWTON_TOL = 1e-7  # residual of the balance relative to the body's friction force (and x body length)
 NEWTON_ITER = 20
-CONVERGED = 1e-6  # a hypothesis whose residual stays above this is not used
+CONVERGED = 1e-5  # a hypothesis whose residual stays above this is not used (3e-5 N m of torque)
 SMOOTH_EPS_M_S = 0.01  # friction regularisation of the first stage (element speeds are ~0.05 m/s)
 SMOOTH_ITER = 8
 
