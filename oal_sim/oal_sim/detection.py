@@ -254,6 +254,11 @@ def run_cases(items: Sequence[Case], noise: LoadNoise | None = None, jobs: int =
                        label="sim-detect")
 
 
+def isolated(e: Event, events: Sequence[Event], window_s: float = WINDOW_S) -> bool:
+    """No other contact of the body while this one starts (within window_s after its start)."""
+    return not any(o is not e and o.t0 <= e.t0 + window_s and o.t1 >= e.t0 for o in events)
+
+
 def _rate(lat: Sequence[float | None]) -> float | None:
     return sum(x is not None for x in lat) / len(lat) if lat else None
 
@@ -274,6 +279,8 @@ def summarize(results: Sequence[CaseResult], links: Sequence[int] = LINKS_OF_INT
         for src in sources:
             lat = [x for r in rows for e, x in zip(r.events, r.latency.get(src, []), strict=True)
                    if e.link in links]
+            alone = [x for r in rows for e, x in zip(r.events, r.latency.get(src, []), strict=True)
+                     if e.link in links and isolated(e, r.events)]
             lat_all = [x for r in rows for x in r.latency.get(src, [])]
             hits = sorted(x for x in lat if x is not None)
             fa = sum(r.false_alarms.get(src, 0) for r in rows)
@@ -282,6 +289,8 @@ def summarize(results: Sequence[CaseResult], links: Sequence[int] = LINKS_OF_INT
                 "detected": len(hits),
                 "detection_rate": _rate(lat),
                 "detection_rate_all_links": _rate(lat_all),
+                "events_isolated": len(alone),
+                "detection_rate_isolated": _rate(alone),
                 "events_all_links": len(lat_all),
                 "latency_median_s": float(np.median(hits)) if hits else None,
                 "latency_p90_s": float(np.percentile(hits, 90)) if hits else None,

@@ -30,6 +30,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--no-lab", action="store_true", help="skip lab perception")
     p.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--save", metavar="PATH", help="also pickle the per-case results (events, latencies, "
+                   "each update's evidence) for oal_sim.detection.rescore")
     p.set_defaults(func=run)
 
 
@@ -72,6 +74,11 @@ def run(args: argparse.Namespace) -> int:
         raise SystemExit(f"oal sim-detect: {exc}") from None
     items = cases(arenas, _seeds(args.seeds), gaits, args.cycles, args.period, args.steps_per_cycle)
     results = run_cases(items, noise, jobs=args.jobs, lab=not args.no_lab)
+    if args.save:
+        import pickle
+        from pathlib import Path
+
+        Path(args.save).write_bytes(pickle.dumps(results))
     summary = summarize(results)
     summary["load_model"] = args.load_model
     summary["period_s"] = args.period
