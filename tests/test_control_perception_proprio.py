@@ -63,6 +63,15 @@ def test_head_contacts_detected_against_the_worlds_contacts() -> None:
     assert res.false_alarms["proprioceptive"] == 0
 
 
+def test_no_contact_sensed_on_free_ground() -> None:
+    # the same pipeline without posts: the register's noise, offset and dead band and the tick
+    # quantisation raise no contact over a ramp and a cycle of the head-contact gait
+    from oal_driver.mock.load_register import load_noise
+
+    res = run_case(Case("head_contact_left_ellipse", "free", 0, 0.0, cycles=1), load_noise(), lab=False)
+    assert res.error is None and res.events == [] and res.false_alarms["proprioceptive"] == 0
+
+
 def test_stale_joint_states_are_invalid_and_bad_inputs_one_clear_line() -> None:
     pp = ProprioPerception(ROBOT, ProprioSettings(stale_s=0.2))
     z = np.zeros(6)
