@@ -87,3 +87,16 @@ def test_stale_joint_states_are_invalid_and_bad_inputs_one_clear_line() -> None:
         pp.update(1.08, z, np.full(6, np.nan), z)
     with pytest.raises(ProprioError, match="chi2_floor"):
         ProprioSettings(chi2_floor=50.0, chi2_free=40.0)
+
+
+def test_the_position_lag_reads_through_the_servo_law() -> None:
+    # e-manual compliance: nothing within the margin, the punch just beyond it, the limit after the slope
+    pp = ProprioPerception(ROBOT)
+    tick = np.radians(300.0) / 1023
+    pp.set_compliance(1.5, 1 * tick, 32 * tick, punch_nm=1.5 * 32 / 1023)
+    errors = np.array([0.5 * tick, 1.01 * tick, 17 * tick, -40 * tick, 0.0, -33 * tick])
+    lag = pp.lag_torque(errors, np.zeros(6))
+    np.testing.assert_allclose(lag, [0.0, 1.5 * 32 / 1023, 1.5 * 32 / 1023 + (1.5 - 1.5 * 32 / 1023) * 0.5,
+                                     -1.5, 0.0, -1.5], atol=2e-3)
+    with pytest.raises(ProprioError, match="punch_nm must be finite and >= 0"):
+        pp.set_compliance(1.5, tick, 32 * tick, punch_nm=-1.0)

@@ -153,6 +153,7 @@ class ProprioPerception:
         self.tau_limit_nm = a.torque_limit_nm
         self.margin_rad = a.margin_rad
         self.slope_rad = a.slope_rad
+        self.punch_nm = 0.0  # robot.yaml's servo law has none (the simulator's "ax12a")
         ll = self.statics.chain.link_lengths
         k = self.settings.points_per_link
         frac = 0.5 - (np.arange(k) + 0.5) / k  # contact points evenly along each link
@@ -165,13 +166,17 @@ class ProprioPerception:
         self.last_evidence: Evidence | None = None
         self.last_kind = "reset"  # what the last update did: "reset" | "keep" | "evidence" (for replays)
 
-    def set_compliance(self, torque_limit_nm: float, margin_rad: float, slope_rad: float) -> None:
-        """The servos' current output limit and compliance (a compliance preset changes them)."""
-        values = (("torque_limit_nm", torque_limit_nm), ("margin_rad", margin_rad), ("slope_rad", slope_rad))
+    def set_compliance(self, torque_limit_nm: float, margin_rad: float, slope_rad: float,
+                       punch_nm: float = 0.0) -> None:
+        """The servos' current output law (a compliance preset changes it): torque limit, margin, slope and
+        punch (the output jumps to the punch beyond the margin, then rises over the slope to the limit)."""
+        values = (("torque_limit_nm", torque_limit_nm), ("margin_rad", margin_rad), ("slope_rad", slope_rad),
+                  ("punch_nm", punch_nm))
         for name, v in values:
             if not (math.isfinite(v) and v >= 0):
                 raise ProprioError(f"proprio compliance: {name} must be finite and >= 0, got {v!r}")
         self.tau_limit_nm, self.margin_rad, self.slope_rad = torque_limit_nm, margin_rad, slope_rad
+        self.punch_nm = min(punch_nm, torque_limit_nm)
 
     def _vector(self, x: np.ndarray, name: str) -> np.ndarray:
         v = np.asarray(x, dtype=float)
@@ -193,16 +198,18 @@ class ProprioPerception:
                 f"N m (1023 units of 1/1023)")
 
     def lag_torque(self, commanded: np.ndarray, position: np.ndarray) -> np.ndarray:
-        """The servo torque its position lag implies: dead zone of the margin, rise over the slope (N m)."""
+        """The servo torque its position lag implies: dead zone of the margin, punch, rise over the slope to
+        the limit (N m; the servo law of docs/compliance.md)."""
         e = commanded - position
         over = np.maximum(np.abs(e) - self.margin_rad, 0.0)
         frac = np.minimum(over / self.slope_rad, 1.0) if self.slope_rad > 0 else (over > 0).astype(float)
-        out: np.ndarray = np.sign(e) * self.tau_limit_nm * frac
+        mag = np.where(over > 0, self.punch_nm + (self.tau_limit_nm - self.punch_nm) * frac, 0.0)
+        out: np.ndarray = np.sign(e) * mag
         return out
 
     def measured_torque(self, commanded: np.ndarray, position: np.ndarray, load: np.ndarray) -> np.ndarray:
         """Load and position lag fused by inverse variance (the lag's: a tick through the slope)."""
-        gain = self.tau_limit_nm / self.slope_rad if self.slope_rad > 0 else 0.0
+        gain = (self.tau_limit_nm - self.punch_nm) / self.slope_rad if self.slope_rad > 0 else 0.0
         var_lag = (gain * RAD_PER_TICK) ** 2 / 6.0  # goal and present position each quantised to a tick
         var_load = self.settings.load_sd_nm ** 2
         if var_lag <= 0:
