@@ -28,7 +28,7 @@ import time
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO
+from typing import IO, TYPE_CHECKING
 
 import numpy as np
 
@@ -36,6 +36,9 @@ from oal_description.robot import Robot
 from oal_driver.protocol.units import ticks_to_rad
 from oal_sim.lcp import ContactSolveError
 from oal_sim.world import StepResult, World, WorldError
+
+if TYPE_CHECKING:
+    from oal_sim.mujoco_world import MujocoStepper
 
 
 class MockWorldError(RuntimeError):
@@ -225,7 +228,7 @@ class MarkerPlayback(LatestMarkers):
 class MockWorld:
     """Steps the world from servo readings and keeps the marker source current."""
 
-    def __init__(self, robot: Robot, world: World, markers: LatestMarkers,
+    def __init__(self, robot: Robot, world: World | MujocoStepper, markers: LatestMarkers,
                  truth_csv: IO[str] | None = None, max_step_s: float = 0.05, hold_start_shape: bool = False,
                  loads: ServoLoadSender | None = None, piece_m: float = 0.002) -> None:
         self.robot = robot
@@ -345,9 +348,12 @@ class MockWorld:
         return np.concatenate(times), np.concatenate(marks)
 
     def run(self, listener: ServoStateListener, stop: threading.Event, idle_timeout_s: float = 0.5) -> None:
-        """Follow the servo stream until stop is set."""
+        """Follow the servo stream until stop is set (checked between readings: a world far behind
+        the stream, e.g. MuJoCo's on a loaded machine, still stops at once)."""
         while not stop.is_set():
             for reading in self.catch_up(listener.receive_all(idle_timeout_s)):
+                if stop.is_set():
+                    break
                 self.apply(reading)
 
     def catch_up(self, queued: list[ServoReading]) -> list[ServoReading]:

@@ -63,6 +63,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"oal reproduce: {e}", file=sys.stderr)
         return 2
     params = study.parameters()
+    params["valid_periods"] = _valid_periods()
     if args.plot:
         from oal_gait.obstacles import plots as opt_plots
 
@@ -105,9 +106,26 @@ def run(args: argparse.Namespace) -> int:
                     for r in rs
                 )
             )
+        print("these figures are quasi-static (rate independent); in dynamics the library's gaits hold "
+              "from: " + ", ".join(f"{k} {v}" for k, v in params["valid_periods"].items()))
         print("the paper's conclusions C1, C3, C4 by body frame (docs/min-perturbation.md):")
         for line in side_by_side(by_frame):
             print("  " + line)
         if args.plot:
             print(f"figures in {args.plot}")
     return 0
+
+
+def _valid_periods() -> dict[str, str]:
+    """The period from which each optimized gait's quasi-static figures hold (its min_period_s)."""
+    from oal_gait.gaits.library import load_gaits
+    out = {}
+    for g in load_gaits().values():
+        if g.source.kind == "optimizer":
+            if g.validity is None:
+                out[g.name] = "not measured"
+            elif g.min_period_s is None:
+                out[g.name] = "no tested period"
+            else:
+                out[g.name] = f"{g.min_period_s:g} s"
+    return out
