@@ -37,6 +37,8 @@ def random_states(n: int, seed: int = 3) -> list[GaitState]:
                 cycles=int(rng.integers(0, 20)),
                 envelope=float(rng.uniform()),
                 blend=None if rng.uniform() < 0.5 else float(rng.uniform()),
+                direction=int(rng.choice([1, -1])),
+                gait_phase=float(rng.uniform()),
             )
         )
     return out
@@ -58,6 +60,7 @@ def test_round_trip_keeps_every_field() -> None:
             s.envelope, abs=5e-10
         )
         assert (d.blend is None) == (s.blend is None)
+        assert d.direction == s.direction and d.gait_phase == pytest.approx(s.gait_phase, abs=5e-10)
         if s.blend is not None:
             assert d.blend == pytest.approx(s.blend, abs=5e-10)
         assert d.running == (s.state != "idle")
@@ -93,7 +96,9 @@ def test_a_message_built_by_hand_from_the_documented_layout() -> None:
         ("cycles", "3"),
         ("envelope", "1.000000000"),
         ("blend", ""),
-        ("version", "1"),
+        ("version", "2"),
+        ("direction", "-1"),
+        ("gait_phase", "0.750000000"),
     ]
     msg = DiagnosticArray(
         status=[
@@ -118,9 +123,11 @@ def test_a_message_built_by_hand_from_the_documented_layout() -> None:
         cycles=3,
         envelope=1.0,
         blend=None,
+        direction=-1,
+        gait_phase=0.75,
     )
     assert encode_gait_state(d) == pairs  # and the encoder writes exactly the documented strings
-    assert VERSION == 1 and [f.key for f in FIELDS] == [k for k, _ in pairs]
+    assert VERSION == 2 and [f.key for f in FIELDS] == [k for k, _ in pairs]
 
 
 def test_older_and_partial_messages() -> None:
@@ -129,6 +136,10 @@ def test_older_and_partial_messages() -> None:
         {"gait": "g", "cycle": "0", "phase": "0.5", "running": "true", "period_s": "2.0", "state": "ramp_in"}
     )
     assert d.cycles is None and d.envelope is None and d.blend is None and d.running
+    v1 = decode_gait_state(
+        {"cycle": "0", "phase": "0.5", "period_s": "2.0", "state": "running", "version": "1"}
+    )
+    assert v1.direction is None and v1.gait_phase is None  # layout 1: before run-time switches
     assert parse_fields({"state": "ramp_out", "cycle": "2"}) == {"state": "ramp_out", "cycle": 2}
 
 
@@ -164,8 +175,12 @@ def test_older_and_partial_messages() -> None:
             "running 'false' contradicts state 'ramp_in'",
         ),
         (
-            {"state": "running", "cycle": "1", "phase": "0.1", "period_s": "1", "version": "2"},
-            "layout version 2 is not known",
+            {"state": "running", "cycle": "1", "phase": "0.1", "period_s": "1", "version": "3"},
+            "layout version 3 is not known",
+        ),
+        (
+            {"state": "running", "cycle": "1", "phase": "0.1", "period_s": "1", "direction": "0"},
+            "direction must be 1 or -1",
         ),
     ],
 )

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -18,6 +18,11 @@ from oal_gait.gaits.state_codec import IDLE, RAMP_IN, RAMP_OUT, RUNNING, GaitSta
 
 MAX_RATE_HZ = 1000.0
 MIN_SAMPLES_PER_CYCLE = 4
+#: A switch keeps the command's joint rates within this fraction of the speed limit (checked on
+#: BLEND_CHECK_SAMPLES points of the blend; the margin covers the rate between them).
+RATE_SAFETY = 0.98
+BLEND_CHECK_SAMPLES = 241
+MAX_BLEND_TRIES = 16
 _EPS = 1e-9  # s: times closer than this to a cycle boundary are on it
 
 
@@ -72,21 +77,62 @@ class Motion:
         """d angles / d t (rad/s) at a phase."""
         return self.amplitude_scale * self.evaluator.joint_rates(phase) / self.period_s
 
+    def peak_rate_rad_s(self, samples: int = 720) -> float:
+        """Largest |joint rate| over a cycle (rad/s), sampled."""
+        phase = np.arange(samples) / samples
+        return float(np.max(np.abs(self.amplitude_scale * self.evaluator.joint_rates(phase)))) / self.period_s
+
 
 @dataclass(frozen=True)
 class _Segment:
-    t_begin: float  # a cycle boundary: phase 0 of cycle `cycle0`
+    """One motion from ``t_from`` on, blended from the segment before it.
+
+    The cycle clock is time based: cycle ``cycle0`` begins at ``t_begin`` and every cycle lasts
+    the motion's period, whatever the gait's own phase does. The gait's phase is
+    ``phase0 + direction (t - t_begin) / period`` (mod 1): a switch enters a gait at any phase
+    and may play it backwards (direction -1) while the cycle count runs on.
+    """
+
+    t_begin: float  # a cycle boundary of the cycle clock: cycle `cycle0` starts here
     cycle0: int
     motion: Motion
-    previous: Motion | None  # blended from over the first period of this segment
+    previous: _Segment | None  # blended from, over [t_from, t_from + blend_s)
+    t_from: float  # this segment takes over here (a request: t_begin; a switch: the switch time)
+    phase0: float = 0.0  # the gait's phase at t_begin (0..1)
+    direction: int = 1  # +1 the gait as designed, -1 played backwards
+    blend_s: float = 0.0  # 0: the motion's period
+
+    @property
+    def blend_duration(self) -> float:
+        return self.blend_s if self.blend_s > 0 else self.motion.period_s
 
     def cycle_phase(self, t: float) -> tuple[int, float]:
         x = (t - self.t_begin) / self.motion.period_s
         k = math.floor(x + _EPS / self.motion.period_s)
         return self.cycle0 + k, min(max(x - k, 0.0), 1.0 - 1e-15)
 
+    def gait_phase(self, t: float) -> float:
+        """The gait's own phase (0..1) at t: it runs backwards for direction -1."""
+        x = (self.phase0 + self.direction * (t - self.t_begin) / self.motion.period_s) % 1.0
+        return min(max(x, 0.0), 1.0 - 1e-15)
+
     def boundary(self, cycle: int) -> float:
         return self.t_begin + (cycle - self.cycle0) * self.motion.period_s
+
+    def blending(self, t: float) -> bool:
+        return self.previous is not None and self.t_from - _EPS <= t < self.t_from + self.blend_duration
+
+    def evaluate(self, t: float) -> tuple[np.ndarray, np.ndarray, float | None]:
+        """Joint angles and rates of this segment at t (before the envelope) and its blend factor."""
+        m = self.motion
+        ph = self.gait_phase(t)
+        x, xdot = m.angles(ph), self.direction * m.rates(ph)
+        if self.previous is None or not self.blending(t):
+            return x, xdot, None
+        xp, xpdot, _ = self.previous.evaluate(t)
+        b, db = raised_cosine((t - self.t_from) / self.blend_duration)
+        db /= self.blend_duration
+        return (1.0 - b) * xp + b * x, (1.0 - b) * xpdot + b * xdot + db * (x - xp), b
 
 
 @dataclass(frozen=True)
@@ -104,6 +150,8 @@ class Sample:
     envelope: float  # ramp amplitude factor 0..1
     blend: float | None  # 0..1 from the previous gait to this one, None when not blending
     cycles: int  # the target number of cycles (0 = until stopped)
+    direction: int = 1  # +1 the gait as designed, -1 played backwards (after a switch)
+    gait_phase: float | None = None  # the gait's own phase 0..1 (None: equal to phase)
 
     @property
     def running(self) -> bool:
@@ -120,14 +168,22 @@ class Sample:
             cycles=self.cycles,
             envelope=self.envelope,
             blend=self.blend,
+            direction=self.direction,
+            gait_phase=self.phase if self.gait_phase is None else self.gait_phase,
         )
 
 
 class GaitSchedule:
     """Clock-driven gait schedule; call :meth:`sample` with non-decreasing times."""
 
-    def __init__(self, motion: Motion, cycles: int = 0, ramp_s: float = 1.0) -> None:
+    def __init__(
+        self, motion: Motion, cycles: int = 0, ramp_s: float = 1.0, *, speed_limit_rad_s: float | None = None
+    ) -> None:
         self._motion = motion
+        self._speed_limit = (
+            None if speed_limit_rad_s is None else _positive("speed_limit_rad_s", speed_limit_rad_s, " rad/s")
+        )
+        self._entry = (0.0, 1)  # (gait phase, direction) the next start enters the gait at
         self._cycles = self._check_cycles(cycles)
         self._ramp_s = _positive("ramp_s", ramp_s, " s")
         self._t_start: float | None = None
@@ -138,6 +194,7 @@ class GaitSchedule:
         self._t_end: float | None = None
         self._manual_stop = False
         self._deferred: Motion | None = None
+        self._deferred_entry: tuple[float, int] | None = None
         self._completed = 0
 
     # ------------------------------------------------------------------ inputs
@@ -176,13 +233,16 @@ class GaitSchedule:
         if state != IDLE:
             return False, f"cannot start: the generator is {state}"
         motion = self._deferred or self._motion
-        self._deferred = None
+        phase0, direction = self._deferred_entry or self._entry
+        self._motion, self._entry = motion, (phase0, direction)
+        self._deferred = self._deferred_entry = None
         self._t_start = t
         self._ramp_in = self._ramp_s
         # cycle 0 begins after the ramp-in; the gait's phase already runs during it, so the
         # first segment is anchored at the boundary at or before t (cycle index <= 0).
         lead = math.ceil(self._ramp_in / motion.period_s - _EPS)
-        self._segments = [_Segment(t + self._ramp_in - lead * motion.period_s, -lead, motion, None)]
+        t_begin = t + self._ramp_in - lead * motion.period_s
+        self._segments = [_Segment(t_begin, -lead, motion, None, t_begin, phase0, direction)]
         self._t_stop = self._t_end = None
         self._manual_stop = False
         self._replan(t)
@@ -214,14 +274,107 @@ class GaitSchedule:
         if self._t_stop is not None and tb >= self._t_stop - _EPS:
             self._deferred = motion
             return f"gait {motion.gait.name!r} selected for the next start (the generator is stopping)"
-        while len(self._segments) > 1 and self._segments[-1].t_begin >= tb - _EPS:
+        while len(self._segments) > 1 and self._segments[-1].t_from >= tb - _EPS:
             self._segments.pop()  # a change not yet applied is replaced by this one
-        self._segments.append(_Segment(tb, cycle, motion, self._segments[-1].motion))
+        last = self._segments[-1]
+        self._segments.append(_Segment(tb, cycle, motion, self._settled(last, tb), tb, 0.0, last.direction))
         self._replan(t)
         return (
             f"gait {motion.gait.name!r} (period {motion.period_s:g} s) applies at the next cycle "
             f"boundary, cycle {cycle}, blended over one cycle"
         )
+
+    def switch(self, motion: Motion, t: float, *, phase: float, direction: int) -> str:
+        """Switch now (at t) to ``motion`` entered at gait ``phase`` (0..1 of a cycle) played in
+        ``direction`` (+1 as designed, -1 backwards: the wave reversed).
+
+        The command blends from what it would have been (the running motion, its phase going on)
+        to the new one by a raised cosine, so positions and velocities stay continuous (C1); the
+        blend lasts at least a quarter of the new period and is lengthened until every joint's
+        rate stays within the speed limit. Idle: the next start enters there; ramping out: kept
+        for the next start. Bad phase / direction, or a motion faster than the limit on its own:
+        ScheduleError."""
+        if isinstance(phase, bool) or not isinstance(phase, int | float) or not (
+            math.isfinite(phase) and 0.0 <= phase < 1.0
+        ):
+            hint = " (radians? the schedule's phase is a fraction of a cycle: divide by 2 pi)" if (
+                isinstance(phase, int | float) and math.isfinite(phase) and 1.0 <= phase < 2 * math.pi
+            ) else ""
+            raise ScheduleError(f"switch: phase must be a fraction of a cycle in [0, 1), got {phase!r}{hint}")
+        if isinstance(direction, bool) or direction not in (1, -1):
+            raise ScheduleError(
+                f"switch: direction must be +1 (as designed) or -1 (reversed), got {direction!r}"
+            )
+        phase, direction = float(phase), int(direction)
+        limit = self.speed_limit_rad_s
+        peak = motion.peak_rate_rad_s()
+        if peak > limit * RATE_SAFETY:
+            raise ScheduleError(
+                f"switch: {motion.gait.name!r} at period {motion.period_s:g} s needs {peak:.3f} rad/s, over "
+                f"the joints' speed limit {limit:.3f} rad/s x {RATE_SAFETY:g} (lengthen the period)"
+            )
+        d = "forward" if direction > 0 else "reversed"
+        state = self.state(t)
+        if state == IDLE:
+            self._motion, self._deferred, self._entry = motion, None, (phase, direction)
+            return (
+                f"gait {motion.gait.name!r} selected (period {motion.period_s:g} s), entered at phase "
+                f"{phase:.3f}, {d}"
+            )
+        if state == RAMP_OUT:
+            self._deferred, self._deferred_entry = motion, (phase, direction)
+            return f"gait {motion.gait.name!r} selected for the next start (the generator is ramping out)"
+        while len(self._segments) > 1 and self._segments[-1].t_from > t + _EPS:
+            self._segments.pop()  # changes not yet applied are superseded by the switch
+        cur = self._segment_at(t)
+        cycle, progress = cur.cycle_phase(t)
+        t_begin = t - progress * motion.period_s  # the cycle clock runs on in the new period
+        phase0 = (phase - direction * progress) % 1.0
+        previous = self._settled(cur, t)
+        blend = 0.25 * motion.period_s
+        for _ in range(MAX_BLEND_TRIES):
+            seg = _Segment(t_begin, cycle, motion, previous, t, phase0, direction, blend)
+            worst = self._worst_rate(seg, t)
+            if worst <= limit * RATE_SAFETY:
+                break
+            blend *= 1.25
+        else:
+            raise ScheduleError(
+                f"switch: no blend up to {blend:g} s keeps the joints within {limit:.3f} rad/s "
+                f"(worst {worst:.3f} rad/s); the running motion may already exceed it"
+            )
+        self._segments.append(seg)
+        self._replan(t)
+        return (
+            f"switched to {motion.gait.name!r} (period {motion.period_s:g} s) at phase {phase:.3f}, {d}, "
+            f"blended over {blend:.3f} s (peak joint rate {worst:.3f} of {limit:.3f} rad/s)"
+        )
+
+    @property
+    def speed_limit_rad_s(self) -> float:
+        """The joints' rate limit for switches (rad/s): given, or robot.yaml's servo speed."""
+        if self._speed_limit is None:
+            from oal_description.robot import load_robot
+
+            self._speed_limit = load_robot().actuator.speed_limit_rad_s
+        return self._speed_limit
+
+    @staticmethod
+    def _settled(seg: _Segment, t: float) -> _Segment:
+        """``seg`` without its own blend when that is over by t (keeps the chain of blends short)."""
+        if seg.previous is not None and t >= seg.t_from + seg.blend_duration - _EPS:
+            return replace(seg, previous=None)
+        return seg
+
+    def _worst_rate(self, seg: _Segment, t: float) -> float:
+        """Largest |joint rate| of the command (envelope included) over seg's blend from t."""
+        times = t + np.linspace(0.0, seg.blend_duration, BLEND_CHECK_SAMPLES)
+        worst = 0.0
+        for tau in times:
+            x, xdot, _ = seg.evaluate(float(tau))
+            e, de = self._envelope(float(tau))
+            worst = max(worst, float(np.max(np.abs(de * x + e * xdot))))
+        return worst
 
     def set_cycles(self, cycles: int, t: float) -> None:
         """Change the target number of cycles (0 = until stopped); a run already past it ends at the next
@@ -237,13 +390,13 @@ class GaitSchedule:
     # ------------------------------------------------------------------ internals
     def _segment_at(self, t: float) -> _Segment:
         for seg in reversed(self._segments):
-            if t >= seg.t_begin - _EPS:
+            if t >= seg.t_from - _EPS:
                 return seg
         return self._segments[0]
 
     def _next_boundary(self, t: float) -> tuple[float, int]:
         last = self._segments[-1]
-        if t <= last.t_begin + _EPS and len(self._segments) > 1:
+        if t <= last.t_from + _EPS and last.t_from == last.t_begin and len(self._segments) > 1:
             return last.t_begin, last.cycle0  # a pending change is replaced at its own boundary
         x = (t - last.t_begin) / last.motion.period_s
         k = math.ceil(x - _EPS / last.motion.period_s)
@@ -252,7 +405,7 @@ class GaitSchedule:
     def _set_stop(self, t_stop: float, u: float) -> None:
         self._t_stop, self._u_stop, self._ramp_out = t_stop, u, self._ramp_s
         self._t_end = t_stop + u * self._ramp_out
-        while len(self._segments) > 1 and self._segments[-1].t_begin >= t_stop - _EPS:
+        while len(self._segments) > 1 and self._segments[-1].t_from >= t_stop - _EPS:
             self._deferred = self._deferred or self._segments[-1].motion
             self._segments.pop()
 
@@ -274,7 +427,9 @@ class GaitSchedule:
             assert self._t_stop is not None
             self._completed = max(0, self._segment_at(self._t_stop).cycle_phase(self._t_stop)[0])
             self._motion = self._deferred or last.motion
-            self._deferred = None
+            if self._deferred is not None:
+                self._entry = self._deferred_entry or (0.0, 1)
+            self._deferred = self._deferred_entry = None
             self._t_start = self._t_stop = self._t_end = None
             self._segments = []
 
@@ -298,30 +453,11 @@ class GaitSchedule:
                 None,
                 self._cycles,
             )
-        assert self._t_start is not None
-        if state == RAMP_IN:
-            e, de = raised_cosine((t - self._t_start) / self._ramp_in)
-            de /= self._ramp_in
-        elif state == RAMP_OUT:
-            assert self._t_stop is not None
-            e, de = raised_cosine(self._u_stop - (t - self._t_stop) / self._ramp_out)
-            de = -de / self._ramp_out
-        else:
-            e, de = 1.0, 0.0
+        e, de = self._envelope(t)
         seg = self._segment_at(t)
         cycle, phase = seg.cycle_phase(t)
+        x, xdot, blend = seg.evaluate(t)
         m = seg.motion
-        x, xdot = m.angles(phase), m.rates(phase)
-        blend = None
-        if seg.previous is not None and seg.t_begin - _EPS <= t < seg.t_begin + m.period_s:
-            p = seg.previous
-            b, db = raised_cosine((t - seg.t_begin) / m.period_s)
-            db /= m.period_s
-            prev_phase = ((t - seg.t_begin) / p.period_s) % 1.0
-            xp, xpdot = p.angles(prev_phase), p.rates(prev_phase)
-            xdot = (1.0 - b) * xpdot + b * xdot + db * (x - xp)
-            x = (1.0 - b) * xp + b * x
-            blend = b
         return Sample(
             t,
             e * x,
@@ -334,7 +470,22 @@ class GaitSchedule:
             e,
             blend,
             self._cycles,
+            seg.direction,
+            seg.gait_phase(t),
         )
+
+    def _envelope(self, t: float) -> tuple[float, float]:
+        """The ramp envelope and its time derivative at t (1, 0 while running)."""
+        state = self.state(t)
+        assert self._t_start is not None
+        if state == RAMP_IN:
+            e, de = raised_cosine((t - self._t_start) / self._ramp_in)
+            return e, de / self._ramp_in
+        if state == RAMP_OUT:
+            assert self._t_stop is not None
+            e, de = raised_cosine(self._u_stop - (t - self._t_stop) / self._ramp_out)
+            return e, -de / self._ramp_out
+        return 1.0, 0.0
 
 
 # ---------------------------------------------------------------------- node settings

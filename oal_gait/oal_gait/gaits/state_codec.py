@@ -1,6 +1,6 @@
 """Encode and decode the `gait_state` diagnostic_msgs/DiagnosticArray (the project's interface contract).
 
-Layout, version 1: one DiagnosticStatus named ``gait_generator`` (message = state,
+Layout, version 2: one DiagnosticStatus named ``gait_generator`` (message = state,
 hardware_id = gait), its ``values`` the key/value strings of :data:`FIELDS`, in that order:
 
     gait      str    gait name                               e.g. "sparse_ellipse"
@@ -12,7 +12,14 @@ hardware_id = gait), its ``values`` the key/value strings of :data:`FIELDS`, in 
     cycles    int    target cycle count, 0 = until stopped
     envelope  float  ramp amplitude factor 0..1, %.9f
     blend     float  0..1 from the previous gait, %.9f; "" when not blending
-    version   int    this layout's version, "1" (absent in bags recorded before it: read as 1)
+    version   int    this layout's version, "2" (absent in bags recorded before it: read as 1)
+    direction int    +1 the gait as designed, -1 played backwards (the wave reversed)   [v2]
+    gait_phase float the gait's own phase 0..1, %.9f: after a switch it may be offset from
+                     `phase` (the cycle clock) and run backwards (direction -1)         [v2]
+
+`phase` stays the progress through the running cycle (time based: trial analysis times the
+cycles from it); version 1 messages (no direction, gait_phase) decode, read as direction +1
+and gait_phase = phase.
 
 Decoding needs state, cycle, phase and period_s; the other fields may be absent (hand-built
 or older messages). Unknown keys, bad values and contradictions (running vs state) are
@@ -27,7 +34,8 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any, cast
 
-VERSION = 1
+VERSION = 2
+KNOWN_VERSIONS = (1, 2)
 STATUS_NAME = "gait_generator"
 IDLE, RAMP_IN, RUNNING, RAMP_OUT = "idle", "ramp_in", "running", "ramp_out"
 STATES = (IDLE, RAMP_IN, RUNNING, RAMP_OUT)
@@ -60,6 +68,8 @@ FIELDS: tuple[FieldSpec, ...] = (
         "blend", "optional float", False, "0..1 from the previous gait to this one; empty when not blending"
     ),
     FieldSpec("version", "int", False, f"layout version ({VERSION})"),
+    FieldSpec("direction", "int", False, "+1 as designed, -1 played backwards"),
+    FieldSpec("gait_phase", "float", False, "the gait's own phase 0..1"),
 )
 KEYS = tuple(f.key for f in FIELDS)
 REQUIRED = tuple(f.key for f in FIELDS if f.required)
@@ -78,6 +88,8 @@ class GaitState:
     cycles: int | None = None
     envelope: float | None = None
     blend: float | None = None
+    direction: int | None = None
+    gait_phase: float | None = None
 
     @property
     def running(self) -> bool:
@@ -91,13 +103,16 @@ def _check(key: str, value: Any) -> Any:
         raise GaitStateError(f"gait_state: state {value!r} is not one of {', '.join(STATES)}")
     if key in ("cycle", "cycles") and value < 0:
         raise GaitStateError(f"gait_state: {key} must be >= 0, got {value}")
-    if key in ("phase", "envelope", "blend") and value is not None and not 0.0 <= value <= 1.0:
+    if key == "direction" and value not in (1, -1):
+        raise GaitStateError(f"gait_state: direction must be 1 or -1, got {value}")
+    if key in ("phase", "envelope", "blend", "gait_phase") and value is not None and not 0.0 <= value <= 1.0:
         raise GaitStateError(f"gait_state: {key} must be in [0, 1], got {value!r}")
     if key == "period_s" and not (math.isfinite(value) and value > 0):
         raise GaitStateError(f"gait_state: period_s must be a finite number > 0, got {value!r}")
-    if key == "version" and value != VERSION:
+    if key == "version" and value not in KNOWN_VERSIONS:
         raise GaitStateError(
-            f"gait_state: layout version {value} is not known (this decoder reads {VERSION})"
+            f"gait_state: layout version {value} is not known (this decoder reads "
+            f"{', '.join(map(str, KNOWN_VERSIONS))})"
         )
     return value
 
@@ -183,12 +198,14 @@ def decode_gait_state(values: Mapping[str, str] | Iterable[Any]) -> GaitState:
         cycles=f.get("cycles"),
         envelope=f.get("envelope"),
         blend=f.get("blend"),
+        direction=f.get("direction"),
+        gait_phase=f.get("gait_phase"),
     )
 
 
 def encode_gait_state(s: GaitState) -> list[tuple[str, str]]:
     """The status values of ``s`` as (key, value) strings in the layout's order (absent fields omitted)."""
-    for key in ("state", "cycle", "phase", "period_s", "cycles", "envelope", "blend"):
+    for key in (f.key for f in FIELDS if f.kind not in ("str", "bool") and f.key != "version"):
         value = getattr(s, key)
         if isinstance(value, float) and not math.isfinite(value):
             raise GaitStateError(f"gait_state: {key} must be finite, got {value!r}")
@@ -205,5 +222,7 @@ def encode_gait_state(s: GaitState) -> list[tuple[str, str]]:
         "envelope": None if s.envelope is None else f"{s.envelope:.9f}",
         "blend": "" if s.blend is None else f"{s.blend:.9f}",
         "version": str(VERSION),
+        "direction": None if s.direction is None else str(int(s.direction)),
+        "gait_phase": None if s.gait_phase is None else f"{s.gait_phase:.9f}",
     }
     return [(k, v) for k, v in text.items() if v is not None]
