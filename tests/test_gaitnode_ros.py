@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import signal
 import subprocess
 import time
@@ -94,6 +95,19 @@ class Ros:
         future = client.call_async(request)
         assert self.spin_until(future.done, timeout)
         return future.result().results
+
+    def switch(self, timeout: float = 10.0, **values):
+        from rcl_interfaces.srv import SetParametersAtomically
+        from rclpy.parameter import Parameter
+
+        client = self.node.create_client(SetParametersAtomically, "gait_generator/switch")
+        assert self.spin_until(client.service_is_ready, timeout)
+        request = SetParametersAtomically.Request(
+            parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
+        )
+        future = client.call_async(request)
+        assert self.spin_until(future.done, timeout)
+        return future.result().result
 
     def state(self, i: int = -1) -> dict:
         s = self.states[i].status[0]
@@ -406,3 +420,44 @@ def test_oal_gait_node_passes_ros_args_through_and_interpolates_a_table_gait(ros
             np.testing.assert_allclose(m.position, expect, atol=1e-7)
             checked += 1
     assert checked >= 10
+
+
+def test_switch_at_run_time_is_continuous_within_the_servo_speed_and_bad_requests_change_nothing(
+    ros, tmp_path
+):
+    """~/switch: unknown gait / bad phase refused with the reason (the gait runs on); a reversal of
+    another gait at phase 0.5 is C1 and within robot.yaml's no-load speed in the published commands."""
+    limit = ROBOT.actuator.speed_limit_rad_s
+    params = {"gait": "sparse_ellipse", "period_s": 2.0, "cycles": 0, "ramp_s": 0.3, "start_on_launch": True,
+              "rate_hz": 100.0}
+    with running(gait_generator(params_file(tmp_path, **params)), env=workspace_env()) as proc:
+        assert ros.spin_until(lambda: ros.states and ros.state()["state"] == "running", 20.0), proc.stdout
+        for values, reason in (
+            ({"gait": "no_such_gait", "phase": 0.5, "direction": 1}, "no_such_gait"),
+            ({"gait": "travelling_wave", "phase": 6.0, "direction": 1}, r"phase must be a fraction"),
+            ({"gait": "travelling_wave", "phase": 0.5, "direction": 2}, r"direction must be"),
+            ({"gait": "travelling_wave", "phase": 0.5}, r"missing direction"),
+        ):
+            result = ros.switch(**values)
+            assert not result.successful and re.search(reason, result.reason), result.reason
+        n0 = len(ros.states)
+        ros.spin_until(lambda: len(ros.states) > n0 + 3, 5.0)
+        assert ros.state()["gait"] == "sparse_ellipse" and ros.state()["direction"] == "1"
+        n_before = len(ros.commands)
+        result = ros.switch(gait="travelling_wave", phase=0.5, direction=-1)
+        assert result.successful and "switched to 'travelling_wave'" in result.reason, result.reason
+        assert ros.spin_until(lambda: len(ros.commands) > n_before + 300, 10.0)
+        got = get_remote_parameters(ros.node, "gait_generator", ["gait"], ros.executor)
+        assert got == {"gait": "travelling_wave"}
+    msgs = ros.commands[max(0, n_before - 100):]
+    stamps = np.array([_ns(m.header.stamp) for m in msgs]) * 1e-9
+    pos = np.array([m.position for m in msgs])
+    vel = np.array([m.velocity for m in msgs])
+    even = np.flatnonzero(np.isclose(np.diff(stamps), 0.01, atol=1e-6))
+    rate = (pos[even + 1] - pos[even]) / 0.01
+    assert even.size > 250 and np.max(np.abs(rate)) <= limit  # through the switch, on the wire
+    np.testing.assert_allclose(rate, 0.5 * (vel[even] + vel[even + 1]), atol=0.02 * limit)  # C1
+    after = [ros.state(i) for i in range(len(ros.states)) if ros.state(i)["gait"] == "travelling_wave"]
+    assert after and all(s["direction"] == "-1" and s["version"] == "2" for s in after)
+    gp = np.array([float(s["gait_phase"]) for s in after[-5:]])
+    assert np.all((np.diff(gp) < 0) | (np.diff(gp) > 0.5))  # the gait's phase runs backwards

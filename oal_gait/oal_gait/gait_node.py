@@ -14,7 +14,11 @@ Interface (the project's ROS contract):
     instead of stretching the gait;
   * publishes ``gait_state`` (diagnostic_msgs/DiagnosticArray, one status ``gait_generator``)
     on every change of state or cycle and at 10 Hz, and ``diagnostics`` at 1 Hz;
-  * services ``~/start`` and ``~/stop`` (std_srvs/Trigger).
+  * services ``~/start`` and ``~/stop`` (std_srvs/Trigger);
+  * service ``~/switch`` (rcl_interfaces/srv/SetParametersAtomically, the values of
+    :mod:`oal_gait.gaits.switch_request`: gait, phase, direction[, period_s, amplitude_scale]):
+    switch at once, C1 and within the servo speed (GaitSchedule.switch); the reply's result is
+    (successful, reason), a refused request (unknown gait, bad phase ...) leaves the gait running.
 """
 
 from __future__ import annotations
@@ -28,7 +32,8 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.parameter import Parameter
+from rcl_interfaces.srv import SetParametersAtomically
+from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.timer import Timer
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -44,10 +49,12 @@ from oal_gait.gaits.schedule import (
     GaitSchedule,
     GeneratorSettings,
     Sample,
+    ScheduleError,
     SettingsError,
     settings_from_parameters,
 )
 from oal_gait.gaits.state_codec import encode_gait_state
+from oal_gait.gaits.switch_request import SWITCH_SERVICE, SwitchRequestError, parse_switch
 
 NODE_NAME = "gait_generator"
 STATE_PERIOD_S = 0.1
@@ -73,7 +80,13 @@ class GaitGenerator(node_shell.ShellNode):
             values, self._joint_names, self._robot_limits, self._catalog
         )
         self._pending: GeneratorSettings | None = None
-        self._schedule = GaitSchedule(self._settings.motion(), self._settings.cycles, self._settings.ramp_s)
+        self._schedule = GaitSchedule(
+            self._settings.motion(),
+            self._settings.cycles,
+            self._settings.ramp_s,
+            speed_limit_rad_s=robot.actuator.speed_limit_rad_s,
+        )
+        self._switching = False  # the node sets its own gait parameters after a switch
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
 
@@ -82,9 +95,10 @@ class GaitGenerator(node_shell.ShellNode):
         self._diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.create_service(Trigger, "~/start", self._on_start)
         self.create_service(Trigger, "~/stop", self._on_stop)
+        self.create_service(SetParametersAtomically, f"~/{SWITCH_SERVICE}", self._on_switch)
 
         self._published = self._skipped = self._clamped = 0
-        self._last_state: tuple[str, int, str] | None = None
+        self._last_state: tuple[str, int, str, int] | None = None
         self._last_state_ns = 0
         self._epoch_ns = self.get_clock().now().nanoseconds
         self._timer: Timer | None = None
@@ -127,6 +141,8 @@ class GaitGenerator(node_shell.ShellNode):
         if new is None:
             return
         self._settings = new
+        if self._switching:  # the parameters now say what a switch already runs
+            return
         t = self._now_s()
         if (new.gait.name, new.gait.file, new.period_s, new.amplitude_scale) != (
             old.gait.name,
@@ -181,7 +197,7 @@ class GaitGenerator(node_shell.ShellNode):
         msg.velocity = sample.velocities.tolist()
         self._commands.publish(msg)
         self._published += 1
-        key = (sample.state, sample.cycle, sample.gait)
+        key = (sample.state, sample.cycle, sample.gait, sample.direction)
         if key != self._last_state or stamp_ns - self._last_state_ns >= STATE_PERIOD_S * 1e9:
             self._publish_state(sample, stamp_ns)
             self._last_state, self._last_state_ns = key, stamp_ns
@@ -224,6 +240,38 @@ class GaitGenerator(node_shell.ShellNode):
     def _on_start(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         response.success, response.message = self._schedule.start(self._now_s())
         self.get_logger().info(f"~/start: {response.message}")
+        return response
+
+    def _on_switch(
+        self, request: SetParametersAtomically.Request, response: SetParametersAtomically.Response
+    ) -> SetParametersAtomically.Response:
+        """Switch gait / phase / direction now; a refused request changes nothing and says why."""
+        try:
+            values = {p.name: parameter_value_to_python(p.value) for p in request.parameters}
+            req = parse_switch(values)
+            overrides: dict[str, Any] = {"gait": req.gait, "gait_file": ""}  # any library
+            if req.period_s is not None:
+                overrides["period_s"] = req.period_s
+            if req.amplitude_scale is not None:
+                overrides["amplitude_scale"] = req.amplitude_scale
+            new = settings_from_parameters(
+                self._values(overrides), self._joint_names, self._robot_limits, self._catalog
+            )
+            t = self._now_s()
+            message = self._schedule.switch(new.motion(), t, phase=req.phase, direction=req.direction)
+        except (SwitchRequestError, SettingsError, ScheduleError) as exc:
+            self.get_logger().warning(f"~/switch refused: {exc}")
+            response.result = SetParametersResult(successful=False, reason=str(exc))
+            return response
+        self._switching = True
+        try:
+            self.set_parameters([Parameter(k, value=v) for k, v in overrides.items()])
+        finally:
+            self._switching = False
+        self._settings = new
+        self._last_state = None  # publish gait_state with the next command
+        self.get_logger().info(f"~/switch: {message}")
+        response.result = SetParametersResult(successful=True, reason=message)
         return response
 
     def _on_stop(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
