@@ -55,8 +55,12 @@ class StepSolveError(RuntimeError):
 
 @dataclass(frozen=True, eq=False)
 class ServoLaw:
-    """Per-joint servo law: torque limit (N m), compliance margin and slope (rad).
+    """Per-joint servo law: torque limit (N m), compliance margin and slope (rad), punch (N m).
 
+    ``margin_rad`` / ``slope_rad`` act where the servo drives the joint angle positive (set
+    point above the angle, error e > 0); ``margin_neg_rad`` / ``slope_neg_rad`` (default: the
+    same) where it drives it negative. Beyond the margin the torque jumps to ``punch_nm``
+    (default 0) and rises linearly over the slope to the limit (docs/compliance.md).
     ``slope_rad`` 0 means rigid-plastic (no elastic range). ``stiff`` servos prescribe the
     joint rates exactly (unbounded torque): the geometric engine's assumption.
     """
@@ -65,19 +69,61 @@ class ServoLaw:
     margin_rad: np.ndarray
     slope_rad: np.ndarray
     stiff: bool = False
+    margin_neg_rad: np.ndarray | None = None
+    slope_neg_rad: np.ndarray | None = None
+    punch_nm: np.ndarray | None = None
+
+    @property
+    def margins(self) -> tuple[np.ndarray, np.ndarray]:
+        """(positive side, negative side) margins (rad)."""
+        neg = self.margin_rad if self.margin_neg_rad is None else self.margin_neg_rad
+        return np.broadcast_to(self.margin_rad, self.tau_limit_nm.shape), np.broadcast_to(
+            neg, self.tau_limit_nm.shape
+        )
+
+    @property
+    def slopes(self) -> tuple[np.ndarray, np.ndarray]:
+        """(positive side, negative side) slopes (rad)."""
+        neg = self.slope_rad if self.slope_neg_rad is None else self.slope_neg_rad
+        return np.broadcast_to(self.slope_rad, self.tau_limit_nm.shape), np.broadcast_to(
+            neg, self.tau_limit_nm.shape
+        )
+
+    @property
+    def punch(self) -> np.ndarray:
+        """The punch (N m), at most just below the limit (a punch above the limit acts as the limit)."""
+        if self.punch_nm is None:
+            return np.zeros(self.tau_limit_nm.shape)
+        out: np.ndarray = np.minimum(
+            np.broadcast_to(self.punch_nm, self.tau_limit_nm.shape), PUNCH_CAP * self.tau_limit_nm
+        )
+        return out
+
+    @property
+    def split(self) -> bool:
+        """The law needs the two-sided program (asymmetric margins or slopes, or a punch)."""
+        (mp, mn), (sp, sn) = self.margins, self.slopes
+        return bool(np.any(mp != mn) or np.any(sp != sn) or np.any(self.punch > 0))
 
     def torque(self, e: np.ndarray) -> np.ndarray:
-        """Static servo torque (N m) for set-point errors e (rad): dead zone, linear rise, saturation."""
+        """Static servo torque (N m) for set-point errors e (rad): dead zone, punch, rise, saturation."""
         e = np.asarray(e, dtype=float)
-        over = np.maximum(np.abs(e) - self.margin_rad, 0.0)
+        (mp, mn), (sp, sn) = self.margins, self.slopes
+        pos = e >= 0
+        m, sl = np.where(pos, mp, mn), np.where(pos, sp, sn)
+        over = np.maximum(np.abs(e) - m, 0.0)
+        punch = self.punch
         with np.errstate(divide="ignore", invalid="ignore"):
             frac = np.where(
-                self.slope_rad > 0,
-                np.minimum(over / np.where(self.slope_rad > 0, self.slope_rad, 1.0), 1.0),
-                (over > 0).astype(float),
+                sl > 0, np.minimum(over / np.where(sl > 0, sl, 1.0), 1.0), (over > 0).astype(float)
             )
-        out: np.ndarray = np.sign(e) * self.tau_limit_nm * frac
+        mag = np.where(over > 0, punch + (self.tau_limit_nm - punch) * frac, 0.0)
+        out: np.ndarray = np.sign(e) * mag
         return out
+
+
+#: a punch is capped just below the torque limit, so the slope keeps a finite stiffness
+PUNCH_CAP = 0.999
 
 
 @dataclass(frozen=True, eq=False)
@@ -146,8 +192,9 @@ def element_velocity_matrix(p: StepProblem) -> np.ndarray:
 def _servo_kind(law: ServoLaw) -> tuple[bool, bool]:
     """(servo, elastic): the joints are servos (not stiff), with an elastic range (slopes > 0)."""
     servo = not law.stiff
-    elastic = servo and bool(np.all(law.slope_rad > 0))
-    if servo and not elastic and np.any(law.slope_rad > 0):
+    slopes = np.concatenate(law.slopes)
+    elastic = servo and bool(np.all(slopes > 0))
+    if servo and not elastic and np.any(slopes > 0):
         raise ValueError("servo slopes must be all > 0 (compliant) or all 0 (rigid-plastic)")
     return servo, elastic
 
@@ -158,7 +205,9 @@ def _layout(p: StepProblem, programs: Programs) -> tuple[object, ...]:
     prev = next(iter(programs.values()), None)  # a law seen before is not checked again
     servo, elastic = (prev.kind if prev is not None and prev.p0.law is law else _servo_kind(law))
     n_l, n_m = p.offsets.shape
-    return (n_l, n_m, p.b_link.shape[2] - 3, p.gap.shape[0], not p.viscous, servo, elastic, p.compliance > 0)
+    split = elastic and law.split
+    return (n_l, n_m, p.b_link.shape[2] - 3, p.gap.shape[0], not p.viscous, servo, elastic, p.compliance > 0,
+            split)
 
 
 #: kept step programs by layout (e.g. one dict per world): later steps only update a solver's data
@@ -202,18 +251,19 @@ class _Program:
     terms that change (dt, the link velocity matrix, the contact rows, the right-hand side)."""
 
     def __init__(self, p: StepProblem, layout: tuple[object, ...]) -> None:
-        n_l, n_m, nj, m, dry, servo, elastic, soft = layout
+        n_l, n_m, nj, m, dry, servo, elastic, soft, split = layout
         assert isinstance(n_l, int) and isinstance(n_m, int) and isinstance(nj, int) and isinstance(m, int)
         self.p0 = p
         law = p.law
         self.kind = (bool(servo), bool(elastic))
+        self.split = bool(split)
         self.ftol = FORCE_TOL * float(np.sum(p.coef[..., 0]))
         e_n = n_l * n_m
         nx = 3 + nj
         # variables: (xi, qd), link velocities y, cone epigraphs t, servo split a, tau, p, |p| <= u, forces f
+        n_tau = (2 * nj if split else nj) if elastic else 0
         sizes = {"x": nx, "y": 3 * n_l if dry else 0, "t": e_n if dry else 0, "a": nj if servo else 0,
-                 "tau": nj if elastic else 0, "p": nj if servo else 0, "u": nj if servo else 0,
-                 "f": m if soft else 0}
+                 "tau": n_tau, "p": nj if servo else 0, "u": nj if servo else 0, "f": m if soft else 0}
         idx: dict[str, np.ndarray] = {}
         n = 0
         for key, size in sizes.items():
@@ -223,7 +273,11 @@ class _Program:
         self.idx = idx
         i_x, i_y, i_t, i_a, i_tau, i_p, i_u, i_f = (idx[k] for k in sizes)
         i_qd = i_x[3:]
-        self.k = law.tau_limit_nm / law.slope_rad if elastic else np.ones(nj)
+        if split:  # tau = (tau+, tau-) >= 0: the elastic torque beyond the punch on each side
+            (sp, sn), punch = law.slopes, law.punch
+            self.k = np.concatenate([(law.tau_limit_nm - punch) / sp, (law.tau_limit_nm - punch) / sn])
+        else:
+            self.k = law.tau_limit_nm / law.slope_rad if elastic else np.ones(nj)
         # P (upper triangle) and q
         pm = _Coo()
         if not dry:  # Rayleigh function 1/2 v^T D v: P block sum B^T D B over (xi, qd)
@@ -248,7 +302,10 @@ class _Program:
         if servo:
             a.add(row + jr, i_a, 1.0)
             a.add(row + jr, i_p, 1.0)
-            if elastic:
+            if split:
+                a.add(row + jr, i_tau[:nj], 1.0 / self.k[:nj])
+                a.add(row + jr, i_tau[nj:], -1.0 / self.k[nj:])
+            elif elastic:
                 a.add(row + jr, i_tau, 1.0 / self.k)
         b.append(np.zeros(nj))
         row += nj
@@ -263,8 +320,12 @@ class _Program:
         if servo:  # nonnegative cone: |a| <= margin, |p| <= u, hard stops
             a.add(row + jr, i_a, 1.0)
             a.add(row + nj + jr, i_a, -1.0)
-            b.append(np.tile(np.broadcast_to(law.margin_rad, (nj,)), 2))
+            b.append(np.concatenate(law.margins))
             row += 2 * nj
+            if split:  # tau+ >= 0, tau- >= 0
+                a.add(row + np.arange(2 * nj), i_tau, -1.0)
+                b.append(np.zeros(2 * nj))
+                row += 2 * nj
             a.add(row + jr, i_p, 1.0)
             a.add(row + jr, i_u, -1.0)
             a.add(row + nj + jr, i_p, -1.0)
@@ -323,8 +384,9 @@ class _Program:
             and same(p.coef, p0.coef)
             and same(p.offsets, p0.offsets)
             and same(p.limit, p0.limit)
-            and (p.law is p0.law or all(same(getattr(p.law, f), getattr(p0.law, f))
-                                        for f in ("tau_limit_nm", "margin_rad", "slope_rad")))
+            and (p.law is p0.law or all(same(np.asarray(getattr(p.law, f)), np.asarray(getattr(p0.law, f)))
+                                        for f in ("tau_limit_nm", "margin_rad", "slope_rad", "margins",
+                                                  "slopes", "punch")))
         )
 
     def solve(self, p: StepProblem) -> clarabel.DefaultSolution:
@@ -347,6 +409,8 @@ class _Program:
         q = self.q
         if idx["u"].size:
             q[idx["u"]] = law.tau_limit_nm / dt
+        if self.split:  # the punch: a linear cost P |elastic displacement| on each side
+            q[idx["tau"]] = np.tile(law.punch, 2) / self.k / dt
         # A and b
         av = self.a_vals
         s = self.a_slots
@@ -393,7 +457,7 @@ def solve_step(p: StepProblem, programs: Programs | None = None) -> StepSolution
     prog = programs.get(layout)
     if prog is None or not prog.fits(p):
         prog = programs[layout] = _Program(p, layout)
-    n_l, n_m, nj, m, dry, servo, elastic, soft = layout
+    n_l, n_m, nj, m, dry, servo, elastic, soft, split = layout
     law = p.law
     dt = float(p.dt)
     sol = prog.solve(p)
@@ -423,7 +487,7 @@ def solve_step(p: StepProblem, programs: Programs | None = None) -> StepSolution
     torque = -dt * z[:nj]
     yielding = np.zeros(nj, dtype=bool)
     if servo:
-        if elastic:
+        if elastic and not split:
             torque = x[idx["tau"]]
         yielding = np.abs(torque) >= law.tau_limit_nm * (1.0 - YIELD_TOL)
     force = x[idx["f"]] if soft else z[prog.contact_rows]

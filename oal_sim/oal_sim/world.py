@@ -40,7 +40,14 @@ import numpy as np
 
 from oal_description.arena import Arena
 from oal_description.chain import Chain, FrameSpec, link_poses, link_shape_jacobian, parse_frame
-from oal_description.robot import Robot
+from oal_description.compliance import (
+    PRESET_PREFIX,
+    Compliance,
+    ComplianceError,
+    effective_slope,
+    load_presets,
+)
+from oal_description.robot import RAD_PER_TICK, Robot
 from oal_gait.gaits.schedule import raised_cosine
 from oal_gait.mechanics.rft import CoulombFriction, GroundModel, ViscousDrag, ground_from_name
 from oal_sim.contacts import ContactSet, find_contacts
@@ -127,11 +134,46 @@ SNAP_MIN_RAD = 0.05
 DEFAULT_COMPLIANCE_M_PER_N = 1e-5
 
 
-def servo_law(robot: Robot, kind: str | ServoLaw = "ax12a") -> ServoLaw:
+def compliance_law(robot: Robot, c: Compliance) -> ServoLaw:
+    """The yaw joints' servo law of the AX-12A compliance registers ``c`` (docs/compliance.md).
+
+    Torque limit and punch are fractions /1023 of the stall torque at the supply voltage; margins
+    in ticks of 0.29 deg; the slope is the servo's step value (effective_slope). A joint whose
+    positive angle is increasing ticks (direction +1) drives counter-clockwise for a positive error,
+    so its positive side takes the CCW registers (direction -1: the CW ones)."""
+    a = robot.actuator
+    stall = a.stall_torque_nm * a.supply_voltage_v / a.rated_voltage_v
+    if c.torque_limit == 0:
+        raise WorldError("compliance: torque_limit 0 leaves the servos limp (the quasi-static body needs a "
+                         "holding torque)")
+    ccw = np.array([j.direction > 0 for j in robot.yaw_joints])
+    m_ccw, m_cw = c.ccw_compliance_margin * RAD_PER_TICK, c.cw_compliance_margin * RAD_PER_TICK
+    s_ccw = effective_slope(c.ccw_compliance_slope) * RAD_PER_TICK
+    s_cw = effective_slope(c.cw_compliance_slope) * RAD_PER_TICK
+    n = len(robot.yaw_joints)
+    return ServoLaw(
+        np.full(n, stall * c.torque_limit / 1023.0),
+        np.where(ccw, m_ccw, m_cw),
+        np.where(ccw, s_ccw, s_cw),
+        margin_neg_rad=np.where(ccw, m_cw, m_ccw),
+        slope_neg_rad=np.where(ccw, s_cw, s_ccw),
+        punch_nm=np.full(n, stall * c.punch / 1023.0),
+    )
+
+
+def servo_law(robot: Robot, kind: str | ServoLaw | Compliance = "ax12a") -> ServoLaw:
     """The yaw joints' servo law: "ax12a" (robot.yaml's servo), "rigid" (its torque limit, no
-    compliance), "stiff" (prescribed shape) or a ServoLaw."""
+    compliance), "stiff" (prescribed shape), "preset:<name>" (a preset of config/compliance.yaml),
+    a Compliance (the six registers) or a ServoLaw."""
     if isinstance(kind, ServoLaw):
         return kind
+    if isinstance(kind, Compliance):
+        return compliance_law(robot, kind)
+    if isinstance(kind, str) and kind.startswith(PRESET_PREFIX):
+        try:
+            return compliance_law(robot, load_presets().get(kind[len(PRESET_PREFIX):]))
+        except ComplianceError as exc:
+            raise WorldError(f"servo {kind!r}: {exc}") from None
     n = len(robot.yaw_joints)
     sv = robot.actuator
     tau = np.full(n, sv.torque_limit_nm)
@@ -141,7 +183,9 @@ def servo_law(robot: Robot, kind: str | ServoLaw = "ax12a") -> ServoLaw:
         return ServoLaw(tau, np.zeros(n), np.zeros(n))
     if kind == "stiff":
         return ServoLaw(np.full(n, np.inf), np.zeros(n), np.zeros(n), stiff=True)
-    raise WorldError(f"servo must be 'ax12a', 'rigid', 'stiff' or a ServoLaw, got {kind!r}")
+    raise WorldError(
+        f"servo must be 'ax12a', 'rigid', 'stiff', 'preset:<name>', a Compliance or a ServoLaw, got {kind!r}"
+    )
 
 
 class World:
@@ -156,7 +200,7 @@ class World:
     def __init__(self, robot: Robot, arena: Arena, ground: GroundModel | str = "coulomb", *,
                  r0: np.ndarray | None = None, frame: str = "com-mean", elements_per_link: int = 10,
                  margin_m: float | None = None, compliance_m_per_n: float = DEFAULT_COMPLIANCE_M_PER_N,
-                 servo: str | ServoLaw = "ax12a", speed_limit_rad_s: float | None = None,
+                 servo: str | ServoLaw | Compliance = "ax12a", speed_limit_rad_s: float | None = None,
                  start_tol_m: float = 1e-3, penetration_tol_m: float = 1e-4,
                  start_pose: tuple[float, float, float] | None = None) -> None:
         self.robot = robot
@@ -181,10 +225,7 @@ class World:
         self.solves = 0  # step programs solved (a split step or a damped move solves more than one)
         self._end_cache: tuple[np.ndarray, np.ndarray, ContactSet] | None = None
         self._programs: Programs = {}  # step programs and their solvers by layout (quasistatic)
-        self.servo = servo_law(robot, servo)
-        if self.servo.tau_limit_nm.shape != (self.chain.n_joints,):
-            raise WorldError(f"servo law: need {self.chain.n_joints} joints, got "
-                             f"{self.servo.tau_limit_nm.shape}")
+        self.set_servo(servo)
         speed = robot.actuator.speed_limit_rad_s if speed_limit_rad_s is None else float(speed_limit_rad_s)
         if not speed > 0:
             raise WorldError(f"speed_limit_rad_s must be > 0, got {speed_limit_rad_s!r}")
@@ -217,6 +258,13 @@ class World:
 
     # ----------------------------------------------------------------------- geometry
 
+
+    def set_servo(self, servo: str | ServoLaw | Compliance) -> None:
+        """Change the servo law (e.g. a compliance preset chosen at run time); from the next step on."""
+        law = servo_law(self.robot, servo)
+        if law.tau_limit_nm.shape != (self.chain.n_joints,):
+            raise WorldError(f"servo law: need {self.chain.n_joints} joints, got {law.tau_limit_nm.shape}")
+        self.servo = law
     def _check(self, r: np.ndarray, name: str) -> np.ndarray:
         a = np.asarray(r, dtype=float).reshape(-1)
         if a.size != self.chain.n_joints:

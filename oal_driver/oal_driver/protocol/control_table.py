@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from oal_description.compliance import BY_NAME as COMPLIANCE
+
 EEPROM = "EEPROM"
 RAM = "RAM"
 
@@ -37,6 +39,12 @@ def _e(
     return Entry(address, size, name, default, writable, EEPROM if address < 24 else RAM, lo, top)
 
 
+def _c(name: str) -> Entry:
+    """A compliance register: address, size, default and range from oal_description.compliance."""
+    r = COMPLIANCE[name]
+    return _e(r.address, r.size, name, r.default, True, r.low, r.high)
+
+
 ENTRIES: tuple[Entry, ...] = (
     _e(0, 2, "model_number", 12, False),
     _e(2, 1, "firmware_version", 24, False),
@@ -54,13 +62,13 @@ ENTRIES: tuple[Entry, ...] = (
     _e(18, 1, "shutdown", 36, True, 0, 127),
     _e(24, 1, "torque_enable", 0, True, 0, 1),
     _e(25, 1, "led", 0, True, 0, 1),
-    _e(26, 1, "cw_compliance_margin", 1, True, 0, 255),
-    _e(27, 1, "ccw_compliance_margin", 1, True, 0, 255),
-    _e(28, 1, "cw_compliance_slope", 32, True, 2, 128),
-    _e(29, 1, "ccw_compliance_slope", 32, True, 2, 128),
+    _c("cw_compliance_margin"),
+    _c("ccw_compliance_margin"),
+    _c("cw_compliance_slope"),
+    _c("ccw_compliance_slope"),
     _e(30, 2, "goal_position", 0, True, 0, 1023),
     _e(32, 2, "moving_speed", 0, True, 0, 1023),
-    _e(34, 2, "torque_limit", 1023, True, 0, 1023),
+    _c("torque_limit"),
     _e(36, 2, "present_position", 512, False),
     _e(38, 2, "present_speed", 0, False),
     _e(40, 2, "present_load", 0, False),
@@ -69,7 +77,7 @@ ENTRIES: tuple[Entry, ...] = (
     _e(44, 1, "registered", 0, False),
     _e(46, 1, "moving", 0, False),
     _e(47, 1, "lock", 0, True, 0, 1),
-    _e(48, 2, "punch", 32, True, 0, 1023),
+    _c("punch"),
 )
 TABLE_SIZE = 50
 BY_NAME = {e.name: e for e in ENTRIES}

@@ -8,6 +8,20 @@ import json
 GROUNDS = ("coulomb", "viscous")
 
 
+def _servo_kind(text: str) -> str:
+    """--servo: ax12a | rigid | stiff | preset:NAME (a preset of config/compliance.yaml)."""
+    from oal_description.compliance import PRESET_PREFIX, ComplianceError, load_presets
+
+    if text in ("ax12a", "rigid", "stiff"):
+        return text
+    if text.startswith(PRESET_PREFIX):
+        try:
+            load_presets().get(text[len(PRESET_PREFIX):])
+        except ComplianceError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+        return text
+    raise argparse.ArgumentTypeError(f"{text!r}: expected ax12a, rigid, stiff or preset:NAME")
+
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser(
         "sim", help="simulate a gait in an arena (batch, no ROS): plots, GIF, CSVs",
@@ -30,10 +44,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument(
         "--servo",
-        choices=("ax12a", "rigid", "stiff"),
+        type=_servo_kind,
         default="ax12a",
         help="joint model: ax12a = robot.yaml's servos (torque limit, compliance, speed; default), "
-        "rigid = the same torque limit without compliance, stiff = the prescribed shape",
+        "rigid = the same torque limit without compliance, stiff = the prescribed shape, "
+        "preset:NAME = the AX-12A compliance registers of a preset in config/compliance.yaml "
+        "(e.g. preset:compliant with travelling_wave: the 'mechanical intelligence' baseline)",
     )
     p.add_argument("--compliance", type=float, default=None, help="contact compliance in m/N (default 1e-5)")
     p.add_argument("--seed", type=int, help="random arena seed (default: the file's)")
