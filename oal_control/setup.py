@@ -18,7 +18,7 @@ setup(
                 "the gait decision and the controller node",
     license="MIT",
     entry_points={
-        "console_scripts": [],
+        "console_scripts": ["controller = oal_control.commands.controller_node:main"],
         "oal.command_packages": ["oal_control = oal_control.commands"],
     },
 )

@@ -26,6 +26,8 @@ from typing import Any, TypeVar
 
 import serial
 
+from oal_description.compliance import BY_NAME as COMPLIANCE
+from oal_description.compliance import Compliance
 from oal_driver.protocol import control_table as ct
 from oal_driver.protocol import packet as p1
 from oal_driver.protocol.units import (
@@ -50,6 +52,13 @@ READ_BLOCK_S = 0.001
 
 T = TypeVar("T")
 
+
+#: the compliance registers in contiguous groups, one WRITE / READ each (addresses 26..29, 34, 48)
+COMPLIANCE_GROUPS: tuple[tuple[int, tuple[str, ...]], ...] = (
+    (26, ("cw_compliance_margin", "ccw_compliance_margin", "cw_compliance_slope", "ccw_compliance_slope")),
+    (34, ("torque_limit",)),
+    (48, ("punch",)),
+)
 
 class BusError(RuntimeError):
     """A bus problem the node must report (the message says what and where)."""
@@ -358,16 +367,57 @@ class Ax12Bus:
                 + ", ".join(p1.error_names(err))
             )
 
-    def configure(self, moving_speed_rad_s: float) -> None:
-        """Return delay 0, status return level 2, angle limits, moving speed, on every servo."""
+    def configure(self, moving_speed_rad_s: float, compliance: Compliance | None = None) -> None:
+        """Return delay 0, status return level 2, angle limits, moving speed and (given) the compliance
+        registers, on every servo."""
         speed = moving_speed_units(moving_speed_rad_s)
         for j in self.joints:
+            if compliance is not None:
+                for name, value in compliance.values().items():
+                    self._ensure(j, COMPLIANCE[name].address, COMPLIANCE[name].size, value)
             self._ensure(j, ct.STATUS_RETURN_LEVEL, 1, 2)
             self._ensure(j, ct.RETURN_DELAY_TIME, 1, 0)
             cw, ccw = j.angle_limit_ticks()
             self._ensure(j, ct.CW_ANGLE_LIMIT, 2, cw)
             self._ensure(j, ct.CCW_ANGLE_LIMIT, 2, ccw)
             self._ensure(j, ct.MOVING_SPEED, 2, speed)
+
+    def write_compliance(self, target: Compliance, current: Compliance | None = None) -> list[str]:
+        """Write the compliance registers to every servo: one WRITE per contiguous group that differs
+        from ``current`` (26..29 margins and slopes, 34 torque limit, 48 punch; all when None), each
+        answer checked. Returns the problems (servo, address, why); empty = all written."""
+        want, have = target.values(), None if current is None else current.values()
+        problems: list[str] = []
+        for address, names in COMPLIANCE_GROUPS:
+            if have is not None and all(want[n] == have[n] for n in names):
+                continue
+            data: list[int] = []
+            for n in names:
+                size = COMPLIANCE[n].size
+                data += [want[n] & 0xFF] + ([want[n] >> 8] if size == 2 else [])
+            for j in self.joints:
+                err = self.write(j.servo_id, address, data)
+                if err is None:
+                    problems.append(f"{j.name} (id {j.servo_id}): no answer writing {', '.join(names)}")
+                elif err & (p1.ERR_RANGE | p1.ERR_INSTRUCTION | p1.ERR_CHECKSUM):
+                    problems.append(f"{j.name} (id {j.servo_id}): writing {', '.join(names)} refused: "
+                                    + ", ".join(p1.error_names(err)))
+        return problems
+
+    def read_compliance(self, sid: int) -> Compliance | None:
+        """The six compliance registers of one servo as it reports them (None: no answer)."""
+        values: dict[str, int] = {}
+        for address, names in COMPLIANCE_GROUPS:
+            length = sum(COMPLIANCE[n].size for n in names)
+            got = self.read(sid, address, length)
+            if got is None:
+                return None
+            d, off = got[0], 0
+            for n in names:
+                size = COMPLIANCE[n].size
+                values[n] = d[off] | (d[off + 1] << 8 if size == 2 else 0)
+                off += size
+        return Compliance.from_mapping(values, f"servo {sid}")
 
     def set_moving_speed(self, speed_rad_s: float) -> None:
         units = moving_speed_units(speed_rad_s)
@@ -414,12 +464,15 @@ class Ax12Bus:
         c.temperature_c = got[0][1]
         return True
 
-    def recover(self, sid: int) -> bool:
-        """Alarm recovery: torque limit back to max torque (14) and torque on (e-manual, 34)."""
+    def recover(self, sid: int, torque_limit: int | None = None) -> bool:
+        """Alarm recovery: torque limit back to max torque (14), or to ``torque_limit`` when lower (the
+        compliance setting), and torque on (e-manual, 34)."""
         got = self.read(sid, ct.MAX_TORQUE, 2)
         if got is None:
             return False
         top = got[0][0] | got[0][1] << 8
+        if torque_limit is not None:
+            top = min(top, torque_limit)
         if self.write(sid, ct.TORQUE_LIMIT, [top & 0xFF, top >> 8]) is None:
             return False
         return self.write(sid, ct.TORQUE_ENABLE, [1]) is not None

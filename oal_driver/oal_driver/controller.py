@@ -19,6 +19,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
+from oal_description.compliance import Compliance
 from oal_driver.bus import Ax12Bus, BusError, Feedback, ServoJoint
 from oal_driver.protocol import packet as p1
 from oal_driver.protocol.units import load_to_effort_nm, present_speed_to_rad_s, ticks_to_rad
@@ -96,16 +97,19 @@ class Controller:
         self._rate_mark = (clock(), 0, 0)  # (t, cycles, wire bytes)
         self.loop_rate_hz = 0.0
         self.utilisation = 0.0
+        self.compliance: Compliance | None = None  # the registers last written to every servo
 
     # -- start-up -----------------------------------------------------------------------------
     def start(self, startup_speed_rad_s: float, control_speed_rad_s: float, settle_timeout_s: float,
-              log: Callable[[str], None] = print) -> list[str]:
-        """Ping + model check, configure, move slowly to the straight pose, torque on.
+              log: Callable[[str], None] = print, compliance: Compliance | None = None) -> list[str]:
+        """Ping + model check, configure (with the compliance registers, given), move slowly to the
+        straight pose, torque on.
 
         Returns warnings (servos that did not settle); raises BusError/StartupError.
         """
         self.bus.check_servos()
-        self.bus.configure(startup_speed_rad_s)
+        self.bus.configure(startup_speed_rad_s, compliance)
+        self.compliance = compliance
         self.bus.sync_write_goals(self.goal_ticks)
         self.torque_requested = True  # from here on, exit paths must turn torque off
         failed = self.bus.set_torque(True)
@@ -301,7 +305,14 @@ class Controller:
 
     def recover(self) -> dict[int, bool]:
         """Write the torque limit back (and torque on) on every servo reporting an alarm."""
-        return {sid: self.bus.recover(sid) for sid in self.alarmed()}
+        limit = None if self.compliance is None else self.compliance.torque_limit
+        return {sid: self.bus.recover(sid, limit) for sid in self.alarmed()}
+
+    def set_compliance(self, target: Compliance) -> list[str]:
+        """Write the compliance registers that differ to every servo; the problems (empty = done)."""
+        problems = self.bus.write_compliance(target, self.compliance)
+        self.compliance = None if problems else target  # after a partial write: rewrite all next time
+        return problems
 
     # -- diagnostics --------------------------------------------------------------------------------
     def statuses(self, node: str = "ax12_driver") -> list[Status]:

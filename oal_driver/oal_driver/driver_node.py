@@ -1,6 +1,9 @@
 """`ax12_driver`: the ROS 2 node around :class:`~oal_driver.controller.Controller`.
 
-Thin shell: parameters (the table of :mod:`oal_driver.settings`, read-only), the
+Thin shell: parameters (the table of :mod:`oal_driver.settings`, read-only except the
+compliance rows: ``compliance`` (a preset of config/compliance.yaml) and the six AX-12A
+compliance registers, validated and written to every servo at run time; a write a servo does
+not acknowledge refuses the change with the reason), the
 ``joint_commands`` subscription, the control timer (one SYNC_WRITE of all goals + the
 chosen reads per cycle), ``joint_states`` (every joint, every cycle) and ``diagnostics``
 publishers, the ``~/recover`` service (alarm recovery), and the exit paths: SIGINT/SIGTERM
@@ -14,17 +17,29 @@ from __future__ import annotations
 import os
 import sys
 import time
+from collections.abc import Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from oal_description import node_shell
+from oal_description.compliance import NAMES as COMPLIANCE_NAMES
+from oal_description.compliance import ComplianceError, load_presets
 from oal_description.node_entry import Stop, launch
 from oal_description.robot import RobotConfigError, load_robot
 from oal_driver.bus import Ax12Bus, BusError, PortLostError, wait_for_port
 from oal_driver.controller import Controller
-from oal_driver.settings import NODE_NAME, PARAMETERS, node_table, settings_from_parameters
+from oal_driver.settings import (
+    NODE_NAME,
+    PARAMETERS,
+    compliance_after,
+    compliance_from_parameters,
+    node_table,
+    settings_from_parameters,
+)
 
 
 class Ax12DriverNode(node_shell.ShellNode):
@@ -36,8 +51,15 @@ class Ax12DriverNode(node_shell.ShellNode):
         robot = load_robot(robot_file or None)
         self.log_robot_file(robot.source)
         table = node_table(robot)  # the bus and every joint default to the robot description
+        given = set(node_shell.overrides(self))
         values = node_shell.declare(self, table.without("robot_file"))
         self.params = p = settings_from_parameters(values | {"robot_file": robot_file}, robot)
+        self.presets = load_presets()
+        self.compliance = compliance_from_parameters(values, given, self.presets)
+        self.set_parameters([Parameter(k, value=v) for k, v in self.compliance.values().items()])
+        self._applying = False  # the node mirrors a preset into the six register parameters
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._after_set_parameters)
         self.bus = Ax12Bus(p.port, p.baud, p.joints, latency_timer_ms=p.latency_timer_ms, retries=p.retries)
         self.ctrl = Controller(self.bus, read_mode=p.read_back, read_count=p.read_count,
                                command_timeout_s=p.command_timeout_s, health_every=p.health_read_every,
@@ -59,13 +81,50 @@ class Ax12DriverNode(node_shell.ShellNode):
             wait_for_port(p.port, p.port_wait_s)  # open() below reports a port still missing
         self.bus.open()
         self.started = True
-        for w in self.ctrl.start(p.startup_speed_rad_s, p.max_speed_rad_s, p.settle_timeout_s, log=log.info):
+        for w in self.ctrl.start(p.startup_speed_rad_s, p.max_speed_rad_s, p.settle_timeout_s, log=log.info,
+                                 compliance=self.compliance):
             log.warning(w)
+        log.info(f"compliance {self.get_parameter('compliance').value!r}: {self.compliance.values()}")
         self.create_subscription(JointState, "joint_commands", self._on_command, 10)
         self.create_service(Trigger, "~/recover", self._on_recover)
         self.create_timer(1.0 / p.rate_hz, self._on_cycle)
         self.create_timer(p.diagnostics_period_s, self._publish_diagnostics)
         log.info("torque on, running")
+
+    # -- compliance (run time) ----------------------------------------------------------------
+    def _on_set_parameters(self, params: Sequence[Parameter]) -> SetParametersResult:
+        """Validate a compliance change and write it to every servo; anything else is read-only."""
+        changes = {q.name: q.value for q in params if q.name == "compliance" or q.name in COMPLIANCE_NAMES}
+        if not changes or self._applying:
+            return SetParametersResult(successful=True)
+        try:
+            target = compliance_after(self.compliance, changes, self.presets)
+        except ComplianceError as exc:
+            self.get_logger().warning(f"rejected compliance change {changes}: {exc}")
+            return SetParametersResult(successful=False, reason=str(exc))
+        if self.started and target != self.compliance:
+            try:
+                problems = self.ctrl.set_compliance(target)
+            except PortLostError as exc:
+                self._port_lost(str(exc))
+                return SetParametersResult(successful=False, reason=str(exc))
+            if problems:
+                reason = "compliance not written: " + "; ".join(problems)
+                self.get_logger().error(reason)
+                return SetParametersResult(successful=False, reason=reason)
+        self.get_logger().info(f"compliance {changes}: registers {target.values()}")
+        self.compliance = target
+        return SetParametersResult(successful=True)
+
+    def _after_set_parameters(self, params: Sequence[Parameter]) -> None:
+        """A preset set: the six register parameters now say its values."""
+        if self._applying or not any(q.name == "compliance" for q in params):
+            return
+        self._applying = True
+        try:
+            self.set_parameters([Parameter(k, value=v) for k, v in self.compliance.values().items()])
+        finally:
+            self._applying = False
 
     def _on_command(self, msg: JointState) -> None:
         result = self.ctrl.command(list(msg.name), list(msg.position))

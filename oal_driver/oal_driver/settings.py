@@ -12,6 +12,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from oal_description.compliance import NAMES as COMPLIANCE_NAMES
+from oal_description.compliance import REGISTERS as COMPLIANCE_REGISTERS
+from oal_description.compliance import Compliance, ComplianceError, CompliancePresets
 from oal_description.params import ROBOT_FILE, Param, ParameterError, ParamTable
 from oal_description.robot import JOINT_SERVO_FIELDS, Joint, Robot, RobotConfigError, check_joint_set
 from oal_driver.bus import ServoJoint
@@ -129,6 +132,28 @@ PARAMETERS = ParamTable(
         ),
     ),
 )
+#: The compliance rows (settable at run time): a preset, and the six registers written to every servo.
+COMPLIANCE_PARAMETERS = ParamTable(
+    NODE_NAME,
+    (
+        Param(
+            "compliance",
+            "str",
+            "default",
+            "compliance preset of config/compliance.yaml written to every servo; setting it at run time "
+            "writes the preset's six registers (and sets the six register parameters to them)",
+            nonempty=True,
+            read_only=False,
+        ),
+        *(
+            Param(r.name, "int", r.default, f"AX-12A register {r.address}: {r.doc} ({r.low}..{r.high}); "
+                  "written to every servo; default: the `compliance` preset's", low=r.low, high=r.high,
+                  read_only=False)
+            for r in COMPLIANCE_REGISTERS
+        ),
+    ),
+)
+
 #: The per-joint rows as ``--help`` shows them (the node names them after each joint of the robot).
 JOINT_TEMPLATES = tuple(
     dataclasses.replace(
@@ -173,7 +198,35 @@ def node_table(robot: Robot) -> ParamTable:
         for j in robot.joints
         for f in JOINT_SERVO_FIELDS
     ]
-    return PARAMETERS.with_defaults({"port": robot.port, "baud": robot.baud}).extended(rows)
+    return (
+        PARAMETERS.with_defaults({"port": robot.port, "baud": robot.baud})
+        .extended(list(COMPLIANCE_PARAMETERS))
+        .extended(rows)
+    )
+
+
+def compliance_from_parameters(
+    values: Mapping[str, Any], given: set[str], presets: CompliancePresets
+) -> Compliance:
+    """The registers at start-up: the `compliance` preset, with any register given explicitly instead."""
+    try:
+        base = presets.get(values["compliance"]).values()
+        base.update({n: values[n] for n in COMPLIANCE_NAMES if n in given})
+        return Compliance.from_mapping(base, "ax12_driver compliance parameters")
+    except ComplianceError as exc:
+        raise ParameterError(str(exc)) from None
+
+
+def compliance_after(
+    current: Compliance, changes: Mapping[str, Any], presets: CompliancePresets
+) -> Compliance:
+    """The registers after a run-time parameter change: a `compliance` preset first, then registers set
+    with it; ComplianceError (one line) for an unknown preset or a register out of range."""
+    values = current.values()
+    if "compliance" in changes:
+        values = presets.get(changes["compliance"]).values()
+    values.update({n: v for n, v in changes.items() if n in COMPLIANCE_NAMES})
+    return Compliance.from_mapping(values, "ax12_driver")
 
 
 def settings_from_parameters(values: Mapping[str, Any], robot: Robot) -> DriverSettings:

@@ -32,6 +32,8 @@ from typing import IO
 
 import numpy as np
 
+from oal_description.compliance import NAMES as COMPLIANCE_NAMES
+from oal_description.compliance import Compliance, ComplianceError
 from oal_description.robot import Robot
 from oal_driver.protocol.units import ticks_to_rad
 from oal_sim.lcp import ContactSolveError
@@ -44,10 +46,12 @@ class MockWorldError(RuntimeError):
 
 @dataclass(frozen=True)
 class ServoReading:
-    """One state datagram of the mock bus: its send time and each servo's present position."""
+    """One state datagram of the mock bus: its send time, each servo's present position and (when the
+    bus sends them) its compliance registers."""
 
     t: float
     present_ticks: dict[int, int]
+    compliance: dict[int, Compliance] | None = None
 
 
 def parse_state_datagram(data: bytes) -> ServoReading:
@@ -56,11 +60,16 @@ def parse_state_datagram(data: bytes) -> ServoReading:
         msg = json.loads(data)
         t = float(msg["t"])
         present = {int(k): int(v) for k, v in msg["present_position"].items()}
-    except (ValueError, KeyError, TypeError, AttributeError) as exc:
+        compliance = None
+        if all(n in msg for n in COMPLIANCE_NAMES):
+            compliance = {int(k): Compliance.from_mapping({n: int(msg[n][k]) for n in COMPLIANCE_NAMES},
+                                                          f"servo {k}")
+                          for k in msg["present_position"]}
+    except (ValueError, KeyError, TypeError, AttributeError, ComplianceError) as exc:
         raise MockWorldError(f"malformed mock-bus state datagram: {exc}") from None
     if not math.isfinite(t):
         raise MockWorldError("mock-bus state datagram has a non-finite time")
-    return ServoReading(t, present)
+    return ServoReading(t, present, compliance)
 
 
 def yaw_angles(robot: Robot, present_ticks: dict[int, int]) -> np.ndarray:
@@ -248,6 +257,10 @@ class MockWorld:
         self._shown: tuple[float, np.ndarray, np.ndarray] = (0.0, world.state.pose.copy(),
                                                              world.state.r.copy())
         self._csv = csv.writer(truth_csv) if truth_csv is not None else None
+        # the servos' compliance registers as first seen (the World's law stands for them) and now
+        self._compliance0: tuple[Compliance, ...] | None = None
+        self._compliance: tuple[Compliance, ...] | None = None
+        self.compliance_changes = 0
         if self._csv is not None:
             n_markers = len(robot.marker_s_m)
             self._csv.writerow(["t", "x", "y", "heading", "n_contacts", "min_gap_m",
@@ -262,6 +275,7 @@ class MockWorld:
         speed); the world's AX-12A model adds compliance and the torque limit, so the body's
         actual joint angles can lag them (the markers show the actual body)."""
         r = yaw_angles(self.robot, reading.present_ticks)
+        self._follow_compliance(reading)
         if self._last is None:
             if not self.hold_start_shape:
                 self.world.set_shape(r)
@@ -312,6 +326,24 @@ class MockWorld:
                                     *([f"{x:.5f}" for x in tau] if tau is not None else [""] * len(r)),
                                     "" if t_sent is None else f"{t_sent:.6f}"])
         return result
+
+    def _follow_compliance(self, reading: ServoReading) -> None:
+        """The World's servo law follows the yaw servos' compliance registers once they change from
+        those first seen (which the World's own law stands for: robot.yaml's servo, docs/compliance.md)."""
+        if reading.compliance is None or self.world.servo.stiff:
+            return
+        try:
+            now = tuple(reading.compliance[j.servo_id] for j in self.robot.yaw_joints)
+        except KeyError as exc:
+            raise MockWorldError(f"mock-bus state lacks the compliance of servo {exc}") from None
+        if self._compliance0 is None:
+            self._compliance0 = self._compliance = now
+            return
+        if now == self._compliance:
+            return
+        self._compliance = now
+        self.compliance_changes += 1
+        self.world.set_servo(list(now))
 
     def _advance(self, t0: float, r0: np.ndarray, r: np.ndarray, dt: float,
                  n: int) -> tuple[StepResult, list[tuple[float, np.ndarray, np.ndarray]]]:

@@ -34,6 +34,7 @@ joint angle positive (CCW on the tail-side link, REP 103). Link numbers in outpu
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -134,8 +135,9 @@ SNAP_MIN_RAD = 0.05
 DEFAULT_COMPLIANCE_M_PER_N = 1e-5
 
 
-def compliance_law(robot: Robot, c: Compliance) -> ServoLaw:
-    """The yaw joints' servo law of the AX-12A compliance registers ``c`` (docs/compliance.md).
+def compliance_law(robot: Robot, c: Compliance | Sequence[Compliance]) -> ServoLaw:
+    """The yaw joints' servo law of the AX-12A compliance registers ``c`` (one for every yaw joint, or a
+    sequence head to tail; docs/compliance.md).
 
     Torque limit and punch are fractions /1023 of the stall torque at the supply voltage; margins
     in ticks of 0.29 deg; the slope is the servo's step value (effective_slope). A joint whose
@@ -143,31 +145,36 @@ def compliance_law(robot: Robot, c: Compliance) -> ServoLaw:
     so its positive side takes the CCW registers (direction -1: the CW ones)."""
     a = robot.actuator
     stall = a.stall_torque_nm * a.supply_voltage_v / a.rated_voltage_v
-    if c.torque_limit == 0:
+    n = len(robot.yaw_joints)
+    cs = [c] * n if isinstance(c, Compliance) else list(c)
+    if len(cs) != n:
+        raise WorldError(f"compliance: need one register set per yaw joint ({n}), got {len(cs)}")
+    if any(x.torque_limit == 0 for x in cs):
         raise WorldError("compliance: torque_limit 0 leaves the servos limp (the quasi-static body needs a "
                          "holding torque)")
     ccw = np.array([j.direction > 0 for j in robot.yaw_joints])
-    m_ccw, m_cw = c.ccw_compliance_margin * RAD_PER_TICK, c.cw_compliance_margin * RAD_PER_TICK
-    s_ccw = effective_slope(c.ccw_compliance_slope) * RAD_PER_TICK
-    s_cw = effective_slope(c.cw_compliance_slope) * RAD_PER_TICK
-    n = len(robot.yaw_joints)
+    reg = {k: np.array([getattr(x, k) for x in cs]) for k in ("cw_compliance_margin", "ccw_compliance_margin",
+                                                                "torque_limit", "punch")}
+    m_ccw, m_cw = reg["ccw_compliance_margin"] * RAD_PER_TICK, reg["cw_compliance_margin"] * RAD_PER_TICK
+    s_ccw = np.array([effective_slope(x.ccw_compliance_slope) for x in cs]) * RAD_PER_TICK
+    s_cw = np.array([effective_slope(x.cw_compliance_slope) for x in cs]) * RAD_PER_TICK
     return ServoLaw(
-        np.full(n, stall * c.torque_limit / 1023.0),
+        stall * reg["torque_limit"] / 1023.0,
         np.where(ccw, m_ccw, m_cw),
         np.where(ccw, s_ccw, s_cw),
         margin_neg_rad=np.where(ccw, m_cw, m_ccw),
         slope_neg_rad=np.where(ccw, s_cw, s_ccw),
-        punch_nm=np.full(n, stall * c.punch / 1023.0),
+        punch_nm=stall * reg["punch"] / 1023.0,
     )
 
 
-def servo_law(robot: Robot, kind: str | ServoLaw | Compliance = "ax12a") -> ServoLaw:
+def servo_law(robot: Robot, kind: str | ServoLaw | Compliance | list[Compliance] = "ax12a") -> ServoLaw:
     """The yaw joints' servo law: "ax12a" (robot.yaml's servo), "rigid" (its torque limit, no
     compliance), "stiff" (prescribed shape), "preset:<name>" (a preset of config/compliance.yaml),
     a Compliance (the six registers) or a ServoLaw."""
     if isinstance(kind, ServoLaw):
         return kind
-    if isinstance(kind, Compliance):
+    if isinstance(kind, Compliance | list):
         return compliance_law(robot, kind)
     if isinstance(kind, str) and kind.startswith(PRESET_PREFIX):
         try:
@@ -259,7 +266,7 @@ class World:
     # ----------------------------------------------------------------------- geometry
 
 
-    def set_servo(self, servo: str | ServoLaw | Compliance) -> None:
+    def set_servo(self, servo: str | ServoLaw | Compliance | list[Compliance]) -> None:
         """Change the servo law (e.g. a compliance preset chosen at run time); from the next step on."""
         law = servo_law(self.robot, servo)
         if law.tau_limit_nm.shape != (self.chain.n_joints,):

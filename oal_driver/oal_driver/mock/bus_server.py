@@ -24,6 +24,7 @@ from pathlib import Path
 from types import FrameType
 from typing import IO, Any
 
+from oal_description.compliance import NAMES as COMPLIANCE_NAMES
 from oal_driver.mock.load_register import LoadRegisterModel, load_noise
 from oal_driver.mock.options import add_arguments
 from oal_driver.mock.servo import SimServo
@@ -146,6 +147,8 @@ class MockBus:
             "moving": col("moving"),
             "torque_limit": col("torque_limit"),
             "present_load": col("present_load"),
+            # the compliance registers (the mock world's servo law follows them)
+            **{name: col(name) for name in COMPLIANCE_NAMES if name != "torque_limit"},
         }
 
     # -- packets ----------------------------------------------------------------------------

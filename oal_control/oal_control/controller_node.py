@@ -1,0 +1,256 @@
+"""`controller`: the closed-loop controller node, a thin shell over oal_control.controller.Controller.
+
+Run as ``ros2 run oal_control controller`` or ``oal controller-node``, e.g.
+``--ros-args -p mode:=lab -p post_map_file:=sparse_posts -p post_map_seed:=3``.
+
+Interface:
+  * parameters: :data:`oal_control.controller_settings.PARAMETERS` (declared with descriptions and
+    ranges, validated; the post map loaded and checked at start; unknown keys refused);
+  * subscribes ``mocap/midline`` (sensor_msgs/PointCloud2, oal_tracking.midline_cloud), ``joint_states``
+    (the driver: present position, effort = present load in N m), ``joint_commands`` (the goals) and
+    ``gait_state`` (oal_gait.gaits.state_codec);
+  * calls the generator's ``~/switch`` (rcl_interfaces/srv/SetParametersAtomically,
+    oal_gait.gaits.switch_request) for each request, and sets the driver's ``compliance`` parameter
+    when a request names a preset;
+  * publishes ``controller/decisions`` (diagnostic_msgs/DiagnosticArray, oal_control.decision_codec):
+    every request when sent and with the generator's reply;
+  * publishes ``diagnostics``: the controller's status, and WARN "fallback: open loop, ..." while the
+    perception is stale (mocap dropout in lab mode, joint states in proprioceptive mode): the
+    controller then makes no request and the generator runs its gait on, open loop.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from typing import Any
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.srv import SetParameters, SetParametersAtomically
+from rclpy.client import Client
+from rclpy.parameter import Parameter
+from rclpy.qos import qos_profile_sensor_data
+from rclpy.task import Future
+from sensor_msgs.msg import JointState, PointCloud2
+
+from oal_control.controller import Controller
+from oal_control.controller_settings import (
+    NODE_NAME,
+    PARAMETERS,
+    ControllerSettings,
+    settings_from_parameters,
+)
+from oal_control.decision import GaitRequest
+from oal_control.decision_codec import STATUS_NAME, TOPIC, DecisionRecord, encode_decision
+from oal_description import node_shell
+from oal_description.node_entry import Stop, launch
+from oal_description.params import ParameterError
+from oal_description.robot import RobotConfigError, load_robot
+from oal_gait.gaits.state_codec import STATUS_NAME as GAIT_STATUS
+from oal_gait.gaits.state_codec import GaitStateError, decode_gait_state
+from oal_gait.gaits.switch_request import SWITCH_SERVICE, SwitchRequest
+from oal_tracking.midline_cloud import MidlineCloudError, unpack_midline
+
+
+def _seconds(stamp: Any) -> float:
+    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+
+
+class ControllerNode(node_shell.ShellNode):
+    """Feeds the Controller from the topics, sends its requests, reports what it does."""
+
+    def __init__(self, stop: Stop) -> None:
+        super().__init__(NODE_NAME, stop)
+        values = node_shell.declare(self, PARAMETERS)
+        self.robot = load_robot(values["robot_file"] or None)
+        self.log_robot_file(self.robot.source)
+        self.settings: ControllerSettings = settings_from_parameters(values, self.robot)
+        s = self.settings
+        self.ctrl = Controller(self.robot, s.decision, s.post_map, s.mode)
+        self._yaw = list(self.robot.yaw_joint_names)
+        self._n_markers = len(self.robot.marker_s_m)
+        self._commanded: np.ndarray | None = None
+        self._t_midline: float | None = None
+        self._t_joints: float | None = None
+        self._sent = self._accepted = self._refused = 0
+        self._compliance: str | None = None
+        self._pending: list[Future] = []
+        self.pub_decisions = self.create_publisher(DiagnosticArray, TOPIC, 10)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
+        self.switch: Client = self.create_client(SetParametersAtomically, f"{s.generator}/{SWITCH_SERVICE}")
+        self.driver_params: Client = self.create_client(SetParameters, f"{s.driver}/set_parameters")
+        self.create_subscription(PointCloud2, "mocap/midline", self._on_midline, qos_profile_sensor_data)
+        self.create_subscription(JointState, "joint_states", self._on_joint_states, 10)
+        self.create_subscription(JointState, "joint_commands", self._on_joint_commands, 10)
+        self.create_subscription(DiagnosticArray, "gait_state", self._on_gait_state, 10)
+        self.create_timer(1.0 / s.rate_hz, self._decide)
+        self.create_timer(s.diagnostics_period_s, self._publish_diagnostics)
+        pm = "none" if s.post_map is None else f"{len(s.post_map.posts)} posts"
+        self.get_logger().info(f"mode {s.mode}, post map {pm}, deciding at {s.rate_hz:g} Hz, "
+                               f"stale after {s.stale_s:g} s; generator {s.generator!r}, driver {s.driver!r}")
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    # ------------------------------------------------------------------ inputs
+    def _on_midline(self, msg: PointCloud2) -> None:
+        t = _seconds(msg.header.stamp)
+        try:
+            m = unpack_midline(msg)
+        except MidlineCloudError as exc:
+            self.get_logger().warning(f"mocap/midline refused: {exc}")
+            return
+        xy = np.asarray(m.positions[:, :2], dtype=float)
+        valid = bool(m.count == self._n_markers and np.all(m.valid) and np.all(np.isfinite(xy)))
+        if valid:
+            self._t_midline = t
+        self.ctrl.on_midline(t, xy, valid)
+
+    def _yaw_values(self, msg: JointState, field: str) -> np.ndarray | None:
+        values = list(getattr(msg, field))
+        if len(values) != len(msg.name):
+            return None
+        by = dict(zip(msg.name, values, strict=True))
+        if not all(n in by for n in self._yaw):
+            return None
+        return np.array([by[n] for n in self._yaw], dtype=float)
+
+    def _on_joint_commands(self, msg: JointState) -> None:
+        got = self._yaw_values(msg, "position")
+        if got is not None:
+            self._commanded = got
+
+    def _on_joint_states(self, msg: JointState) -> None:
+        position, load = self._yaw_values(msg, "position"), self._yaw_values(msg, "effort")
+        if position is None or self._commanded is None:
+            return
+        if load is None:
+            load = np.full(len(self._yaw), math.nan)
+        t = _seconds(msg.header.stamp)
+        if np.all(np.isfinite(position)):
+            self._t_joints = t
+        self.ctrl.on_joints(t, self._commanded, position, load)
+
+    def _on_gait_state(self, msg: DiagnosticArray) -> None:
+        status = next((st for st in msg.status if st.name == GAIT_STATUS), None)
+        if status is None:
+            return
+        try:
+            gs = decode_gait_state(status.values)
+        except GaitStateError as exc:
+            self.get_logger().warning(f"gait_state refused: {exc}")
+            return
+        self.ctrl.on_gait_state(_seconds(msg.header.stamp), gs.gait, gs.cycle, gs.phase, gs.running,
+                                gait_phase=gs.phase if gs.gait_phase is None else gs.gait_phase,
+                                direction=1 if gs.direction is None else gs.direction)
+
+    # ------------------------------------------------------------------ decisions
+    def _decide(self) -> None:
+        if self.stop.is_set:
+            return
+        req = self.ctrl.decide(self._now())
+        if req is not None:
+            self._send(req)
+
+    def _record(self, req: GaitRequest, outcome: str, reply: str = "") -> None:
+        rec = DecisionRecord(req.t, req.gait, req.phase, req.direction, req.compliance or "", req.reason,
+                             self.settings.mode, outcome, reply)
+        level = DiagnosticStatus.OK if outcome != "refused" else DiagnosticStatus.WARN
+        status = DiagnosticStatus(level=level, name=STATUS_NAME, message=req.reason,
+                                  hardware_id=self.settings.mode)
+        status.values = [KeyValue(key=k, value=v) for k, v in encode_decision(rec)]
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        arr.status = [status]
+        self.pub_decisions.publish(arr)
+
+    def _send(self, req: GaitRequest) -> None:
+        self._sent += 1
+        if not self.switch.service_is_ready():
+            self._refused += 1
+            self._record(req, "refused", f"{self.settings.generator}/{SWITCH_SERVICE} is not available")
+            self.get_logger().warning(f"request not sent, no gait generator: {req.line()}")
+            return
+        values = SwitchRequest(req.gait, req.phase_cycles, req.direction).values()
+        call = SetParametersAtomically.Request(
+            parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()])
+        self._record(req, "sent")
+        self.get_logger().info(f"request: {req.line()}")
+        future = self.switch.call_async(call)
+        future.add_done_callback(lambda f: self._on_switch_reply(req, f))
+        if req.compliance is not None and req.compliance != self._compliance:
+            self._set_compliance(req)
+
+    def _on_switch_reply(self, req: GaitRequest, future: Future) -> None:
+        result = future.result()
+        if result is None:
+            self._refused += 1
+            self._record(req, "refused", "the gait generator did not answer")
+            return
+        ok, reason = bool(result.result.successful), str(result.result.reason)
+        self._accepted += ok
+        self._refused += not ok
+        self._record(req, "accepted" if ok else "refused", reason)
+        if not ok:
+            self.get_logger().warning(f"request refused by the gait generator: {reason}")
+
+    def _set_compliance(self, req: GaitRequest) -> None:
+        assert req.compliance is not None
+        if not self.driver_params.service_is_ready():
+            self.get_logger().warning(
+                f"compliance {req.compliance!r} not set: {self.settings.driver} is not up")
+            return
+        call = SetParameters.Request(
+            parameters=[Parameter("compliance", value=req.compliance).to_parameter_msg()])
+        future = self.driver_params.call_async(call)
+        name = req.compliance
+
+        def done(f: Future) -> None:
+            res = f.result()
+            if res is not None and res.results and res.results[0].successful:
+                self._compliance = name
+                self.get_logger().info(f"compliance {name!r} set on {self.settings.driver}")
+            else:
+                why = res.results[0].reason if res is not None and res.results else "no answer"
+                self.get_logger().warning(f"compliance {name!r} refused by {self.settings.driver}: {why}")
+
+        future.add_done_callback(done)
+
+    # ------------------------------------------------------------------ diagnostics
+    def _publish_diagnostics(self) -> None:
+        now = self._now()
+        s = self.settings
+        status = dict(self.ctrl.status())
+        t_sensed = self._t_midline if s.mode == "lab" else self._t_joints
+        source = "mocap midline" if s.mode == "lab" else "joint states"
+        age = math.inf if t_sensed is None else now - t_sensed
+        stale = age > s.stale_s
+        state = status.get("state", "")
+        if stale and not state.startswith("fallback"):
+            state = f"fallback: open loop, {source} stale {age:.2f} s"
+        level = DiagnosticStatus.WARN if stale or state.startswith("fallback") else DiagnosticStatus.OK
+        values = {**status, "state": state, f"{source.replace(' ', '_')}_age_s": f"{age:.3f}",
+                  "requests": str(self._sent), "accepted": str(self._accepted), "refused": str(self._refused),
+                  "compliance": self._compliance or ""}
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        arr.status = [DiagnosticStatus(level=level, name=f"{NODE_NAME}: {s.mode}",
+                                       message=state or "closed loop", hardware_id=NODE_NAME,
+                                       values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])]
+        self.pub_diag.publish(arr)
+
+
+def run(stop: Stop, argv: list[str]) -> int:
+    """The controller under the node shell (bad parameters, post map or robot description: exit 2)."""
+    return node_shell.run(NODE_NAME, ControllerNode, stop, argv,
+                          config_errors=(RobotConfigError, ParameterError))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`python -m oal_control.controller_node`; the installed `controller` starts from commands."""
+    return launch(NODE_NAME, lambda: run, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,80 @@
+"""The controller node's parameters: one table, validated into :class:`ControllerSettings` (no rclpy)."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from oal_control.controller import MODES, DecisionSettings
+from oal_description.arena import Arena, ArenaConfigError, load_arena
+from oal_description.params import ROBOT_FILE, Param, ParameterError, ParamTable
+from oal_description.robot import Robot
+
+NODE_NAME = "controller"
+MAX_RATE_HZ = 200.0
+
+PARAMETERS = ParamTable(
+    NODE_NAME,
+    (
+        ROBOT_FILE,
+        Param("mode", "str", "lab", "perception: lab (mocap midline + post map) or proprioceptive "
+              "(joint states: present position against the goal, present load)", choices=MODES),
+        Param("post_map_file", "str", "", "the posts as the lab measured them: an arena file (path, or a "
+              "name under config/arenas); required in lab mode, optional in proprioceptive mode"),
+        Param("post_map_seed", "int", -1, "seed of a random arena file (-1 = the file's own)", low=-1),
+        Param("rate_hz", "float", 20.0, "decision rate: Controller.decide is called this often (Hz)",
+              low=0.0, high=MAX_RATE_HZ, low_open=True),
+        Param("stale_s", "float", 0.5, "perception older than this (mocap midline in lab mode, joint "
+              "states in proprioceptive mode) is a dropout: open loop, reported on diagnostics (s)",
+              low=0.0, low_open=True),
+        Param("generator", "str", "gait_generator", "the gait generator node (its ~/switch service)",
+              nonempty=True),
+        Param("driver", "str", "ax12_driver", "the AX-12A driver node (its `compliance` parameter)",
+              nonempty=True),
+        Param("diagnostics_period_s", "float", 0.5, "diagnostics publishing period (s)", low=0.0,
+              low_open=True),
+    ),
+)
+
+
+@dataclass(frozen=True)
+class ControllerSettings:
+    """Validated parameters of the controller node."""
+
+    mode: str
+    post_map: Arena | None
+    rate_hz: float
+    stale_s: float
+    generator: str
+    driver: str
+    diagnostics_period_s: float
+    decision: DecisionSettings
+
+
+def settings_from_parameters(values: Mapping[str, Any], robot: Robot) -> ControllerSettings:
+    """Check every value (ParameterError names the key); the post map is loaded and checked here."""
+    v = PARAMETERS.check(values)
+    post_map: Arena | None = None
+    if v["post_map_file"]:
+        seed = None if v["post_map_seed"] < 0 else v["post_map_seed"]
+        try:
+            post_map = load_arena(v["post_map_file"], robot, seed=seed)
+        except ArenaConfigError as exc:
+            raise ParameterError(f"post_map_file: {exc}") from None
+    elif v["mode"] == "lab":
+        raise ParameterError("post_map_file: lab mode needs the post map (an arena file of the posts)")
+    decision = DecisionSettings()
+    if "stale_s" in {f.name for f in dataclasses.fields(DecisionSettings)}:
+        decision = dataclasses.replace(decision, stale_s=v["stale_s"])
+    return ControllerSettings(
+        mode=v["mode"],
+        post_map=post_map,
+        rate_hz=v["rate_hz"],
+        stale_s=v["stale_s"],
+        generator=v["generator"],
+        driver=v["driver"],
+        diagnostics_period_s=v["diagnostics_period_s"],
+        decision=decision,
+    )
