@@ -80,17 +80,18 @@ class Atlas:
     def in_grid(self, post_bl: np.ndarray) -> np.ndarray:
         """(k,) bool: the posts (k, 2) BL lie inside the grid's rectangle."""
         p = np.asarray(post_bl, dtype=float).reshape(-1, 2)
-        return (
+        out: np.ndarray = (
             (p[:, 0] >= self.x_bl[0]) & (p[:, 0] <= self.x_bl[-1])
             & (p[:, 1] >= self.y_bl[0]) & (p[:, 1] <= self.y_bl[-1])
         )
+        return out
 
     def lookup(self, gi: int, pi: int, post_bl: np.ndarray) -> np.ndarray:
         """(k, 4) outcomes for posts (k, 2) BL: the nearest grid cell's (a NaN cell -> the free outcome)."""
         p = np.asarray(post_bl, dtype=float).reshape(-1, 2)
         ix = np.clip(np.rint((p[:, 0] - self.x_bl[0]) / (self.x_bl[1] - self.x_bl[0])), 0, self.x_bl.size - 1)
         iy = np.clip(np.rint((p[:, 1] - self.y_bl[0]) / (self.y_bl[1] - self.y_bl[0])), 0, self.y_bl.size - 1)
-        out = self.cells[gi, pi, ix.astype(int), iy.astype(int)]
+        out: np.ndarray = self.cells[gi, pi, ix.astype(int), iy.astype(int)]
         bad = np.isnan(out[:, 0])
         out[bad] = self.free[gi, pi]
         return out
@@ -99,18 +100,21 @@ class Atlas:
         """(4,) one-cycle outcome with several posts: the free cycle plus each post's own change (a sum)."""
         p = np.asarray(posts_bl, dtype=float).reshape(-1, 2)
         p = p[self.in_grid(p)]
-        base = self.free[gi, pi].copy()
+        base: np.ndarray = self.free[gi, pi].copy()
         if not len(p):
             return base
         cells = self.lookup(gi, pi, p)
-        out = base + (cells - base).sum(axis=0)
+        out: np.ndarray = base + (cells - base).sum(axis=0)
         out[3] = float(cells[:, 3].max())
         return out
 
     # ---------------------------------------------------------------- file
     def to_dict(self) -> dict[str, Any]:
         def r(a: np.ndarray) -> Any:
-            return np.where(np.isnan(a), None, np.round(a, 5)).tolist()
+            flat = [None if math.isnan(v) else v for v in np.round(a, 5).ravel().tolist()]
+            for n in reversed(a.shape[1:]):  # nested lists of the array's shape, NaN as null
+                flat = [flat[i:i + n] for i in range(0, len(flat), n)]
+            return flat
 
         return {
             "provenance": self.provenance,

@@ -2,9 +2,18 @@
 
 ``Controller(robot, settings, post_map, mode)`` is fed the midline (lab mode) or the joint states
 (proprioceptive mode) and the gait generator's state; ``decide(t)`` returns a
-:class:`~oal_control.decision.GaitRequest` at its decision points and None otherwise. The same
-object runs in the batch closed loop (oal_sim.closed_loop) and in the controller node. Design:
-docs/closed-loop.md.
+:class:`~oal_control.decision.GaitRequest` at its decision points (every half cycle of the
+generator's cycle clock) and None otherwise. The same object runs in the batch closed loop
+(oal_sim.closed_loop) and in the controller node.
+
+At a decision point it places the posts it knows in the body's marker frame (lab: the post map;
+proprioception: a post beside each sensed contact), asks the atlas (oal_control.atlas) what one cycle
+of every candidate gait entered at every atlas phase would do with them, and switches when the best
+beats staying with the running gait by ``switch_margin_bl``; with no post within the atlas's grid it
+steers toward the nearest post ahead. Recovery (Wang et al. 2023): a cycle without progress (lab) or a
+frontal head contact (lab) / a head contact held a whole cycle (proprioception) reverses the wave for
+``recovery_cycles``. Stale perception: open loop on ``open_loop_gait``, said in status(). Design and
+figures: docs/closed-loop.md.
 """
 
 from __future__ import annotations
@@ -14,11 +23,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from oal_control.atlas import Atlas, AtlasError, load_atlas, marker_frame, to_frame
 from oal_control.decision import GaitRequest
+from oal_control.perception.lab import LabPerception
+from oal_control.perception.proprio import ProprioPerception, ProprioSettings
+from oal_control.perception.types import Percept
 from oal_description.arena import Arena
+from oal_description.chain import Chain, link_segments
 from oal_description.robot import Robot
+from oal_tracking.midline import markers_on_chain
 
 MODES = ("lab", "proprioceptive")
+TWO_PI = 2.0 * math.pi
+NO_PERCEPTION = "open loop, no perception yet"
 
 
 class ControllerError(ValueError):
@@ -27,59 +44,259 @@ class ControllerError(ValueError):
 
 @dataclass(frozen=True)
 class DecisionSettings:
-    """How the controller decides (defaults: docs/closed-loop.md)."""
+    """How the controller decides (see the module doc; figures in docs/closed-loop.md)."""
 
     open_loop_gait: str = "head_contact_left_ellipse"  # the fallback gait (no usable perception)
     stale_s: float = 0.5  # s: perception older than this is a dropout -> open loop
-    decisions_per_cycle: int = 2  # decision points per gait cycle (phase 0 and 0.5)
+    decisions_per_cycle: int = 2  # decision points per cycle of the generator's clock
+    switch_margin_bl: float = 0.01  # a switch must promise this much more per cycle than staying
+    jam_penalty_bl: float = 0.2  # score lost by a cycle the atlas marks jammed
+    steer_bl_per_rad: float = 0.05  # no post in reach: score per rad turned toward the nearest post ahead
+    no_progress_bl: float = 0.02  # lab: a cycle advancing less than this (BL) triggers a reversal
+    recovery_cycles: float = 0.5  # cycles the reversed wave runs before deciding again
+    frontal_deg: float = 45.0  # lab: a head contact within this angle of the head's axis is detrimental
+
+    def __post_init__(self) -> None:
+        for name in ("stale_s", "switch_margin_bl", "jam_penalty_bl", "steer_bl_per_rad", "no_progress_bl",
+                     "recovery_cycles", "frontal_deg"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
+                raise ControllerError(f"decision settings: {name} must be a finite number >= 0, got {v!r}")
+        d = self.decisions_per_cycle
+        if isinstance(d, bool) or not isinstance(d, int) or d < 1:
+            raise ControllerError(f"decision settings: decisions_per_cycle must be an integer >= 1, got {d}")
 
 
 class Controller:
     """Chooses gait, phase and wave direction from what perception reports (see module doc)."""
 
-    def __init__(self, robot: Robot, settings: DecisionSettings, post_map: Arena | None, mode: str) -> None:
+    def __init__(self, robot: Robot, settings: DecisionSettings, post_map: Arena | None, mode: str, *,
+                 atlas: Atlas | None = None, proprio_settings: ProprioSettings | None = None) -> None:
         if mode not in MODES:
             raise ControllerError(f"controller mode must be one of {', '.join(MODES)}, got {mode!r}")
         if mode == "lab" and post_map is None:
             raise ControllerError("controller mode 'lab' needs a post map (an arena file of the posts)")
+        try:
+            self.atlas = atlas if atlas is not None else load_atlas()
+            self._open_index = self.atlas.gait_index(settings.open_loop_gait)
+        except AtlasError as exc:
+            raise ControllerError(f"controller: {exc}") from None
         self.robot = robot
         self.settings = settings
         self.post_map = post_map
         self.mode = mode
+        self.bl = robot.body_length_m
+        self.chain = Chain.from_robot(robot)
+        self.marker_s = np.asarray(robot.marker_s_m, dtype=float)
+        self.post_radius = post_map.post_radius_m if post_map is not None else 0.03 * self.bl
+        self.lab = LabPerception(robot, post_map) if mode == "lab" else None
+        self.proprio = ProprioPerception(robot, proprio_settings) if mode == "proprioceptive" else None
+        self.percept: Percept | None = None
+        self._t_valid: float | None = None
+        self._midline: np.ndarray | None = None  # last valid midline (lab)
+        self._shape: np.ndarray | None = None  # last commanded yaw angles (proprio)
+        # generator state
         self._gait: str | None = None
         self._cycle = 0
         self._phase = 0.0
+        self._gait_phase = 0.0
+        self._direction = 1
         self._running = False
-        self._t_sensed: float | None = None
-        self._fallback: str | None = "no perception yet"
+        self._tick: int | None = None  # the last decision point's half-cycle index of the clock
+        self._pending = False
+        # decision state
+        self._frames: list[tuple[int, np.ndarray]] = []  # (tick, marker frame) at decision points (lab)
+        self._recover_until: int | None = None
+        self._head_ticks = 0  # proprio: decision points in a row with a head contact
+        self._fallback: str | None = NO_PERCEPTION
+        self._last: GaitRequest | None = None
+        self.decisions: list[GaitRequest] = []
 
     # ------------------------------------------------------------------ inputs
     def on_midline(self, t: float, xy: np.ndarray, valid: bool) -> None:
-        """A mocap midline (n_markers, 2) m in the world frame; valid False on a dropout."""
-        if valid:
-            self._t_sensed = t
+        """A mocap midline (n_markers, 2) m in the world frame, head first; valid False on a dropout."""
+        if self.lab is None:
+            return
+        self.percept = self.lab.update(t, xy, valid)
+        if self.percept.valid:
+            if valid:
+                self._midline = np.asarray(xy, dtype=float).copy()
+                self._t_valid = t
+                if self._fallback == NO_PERCEPTION:
+                    self._fallback = None
+            elif self._t_valid is None:
+                self._t_valid = t
 
     def on_joints(self, t: float, commanded: np.ndarray, position: np.ndarray, load: np.ndarray) -> None:
         """Joint states of the yaw servos: goal and present position (rad), present load (N m)."""
-        if self.mode == "proprioceptive":
-            self._t_sensed = t
+        if self.proprio is None:
+            return
+        self.percept = self.proprio.update(t, commanded, position, load)
+        self._shape = np.asarray(commanded, dtype=float).copy()
+        if self.percept.valid:
+            self._t_valid = t
+            if self._fallback == NO_PERCEPTION:
+                self._fallback = None
 
-    def on_gait_state(self, t: float, gait: str, cycle: int, phase: float, running: bool) -> None:
-        """The gait generator's state (phase as a fraction of the cycle in [0, 1))."""
-        self._gait, self._cycle, self._phase, self._running = gait, cycle, phase, running
+    def on_gait_state(self, t: float, gait: str, cycle: int, phase: float, running: bool, *,
+                      gait_phase: float | None = None, direction: int = 1) -> None:
+        """The gait generator's state: its cycle clock (cycle, phase 0..1) and, when it reports them, the
+        gait's own phase (0..1) and direction (after a switch they differ from the clock)."""
+        self._gait, self._cycle, self._phase, self._running = gait, int(cycle), float(phase), bool(running)
+        self._gait_phase = float(phase if gait_phase is None else gait_phase)
+        self._direction = int(direction)
+        tick = self._cycle * self.settings.decisions_per_cycle + int(math.floor(
+            self._phase * self.settings.decisions_per_cycle + 1e-9))
+        if running and tick != self._tick:
+            self._pending = self._tick is not None  # the first state seen sets the clock, no decision
+            self._tick = tick
+        if not running:
+            self._tick, self._pending = None, False
 
     # ------------------------------------------------------------------ output
     def decide(self, t: float) -> GaitRequest | None:
         """A request at a decision point, else None (called at the node's rate)."""
-        if self._t_sensed is None or t - self._t_sensed > self.settings.stale_s:
-            age = math.inf if self._t_sensed is None else t - self._t_sensed
-            self._fallback = f"open loop, {self.mode} perception stale {age:.2f} s"
+        if not self._pending or self._gait is None:
+            return None
+        self._pending = False
+        req = self._decide(t)
+        if req is not None:
+            self._last = req
+            self.decisions.append(req)
+        return req
+
+    def _stale(self, t: float) -> str | None:
+        if self._t_valid is None:
+            return f"open loop, no valid {self.mode} perception yet"
+        age = t - self._t_valid
+        if age > self.settings.stale_s or self.percept is None or not self.percept.valid:
+            what = "mocap" if self.mode == "lab" else "joint states"
+            return f"open loop, {what} stale {age:.2f} s"
         return None
+
+    def _request(self, gait: str, phase: float, direction: int, reason: str, t: float) -> GaitRequest | None:
+        ph = (phase % 1.0) * TWO_PI
+        if ph >= TWO_PI:
+            ph = 0.0
+        if gait == self._gait and direction == self._direction and abs(
+                math.remainder(phase - self._gait_phase, 1.0)) < 0.02:
+            return None  # already doing it
+        return GaitRequest(gait=gait, phase=ph, direction=direction, compliance=None, reason=reason, t=t)
+
+    def _decide(self, t: float) -> GaitRequest | None:
+        s = self.settings
+        assert self._tick is not None
+        stale = self._stale(t)
+        if stale is not None:
+            self._fallback = stale
+            self._recover_until = None
+            return self._request(s.open_loop_gait, self._gait_phase, 1, f"fallback: {stale}", t)
+        self._fallback = None
+        frame, posts = self._posts()
+        if frame is not None:
+            self._frames = [f for f in self._frames if f[0] >= self._tick - s.decisions_per_cycle]
+            self._frames.append((self._tick, frame))
+        if self._recover_until is not None:
+            if self._tick < self._recover_until:
+                return None
+            self._recover_until = None
+            self._frames = self._frames[-1:]  # progress is counted again from here
+        trigger = self._recovery_trigger(t, frame, posts)
+        if trigger is not None and self._gait is not None:
+            self._recover_until = self._tick + max(1, round(s.recovery_cycles * s.decisions_per_cycle))
+            self._head_ticks = 0
+            return self._request(self._gait, self._gait_phase, -self._direction,
+                                 f"recovery: {trigger}; wave reversed", t)
+        return self._choose(t, posts)
+
+    def _posts(self) -> tuple[np.ndarray | None, np.ndarray]:
+        """The marker frame (world, lab; None in proprioception) and the known posts in it (k, 2) BL."""
+        if self.mode == "lab":
+            assert self.post_map is not None and self._midline is not None
+            frame = marker_frame(self._midline)
+            return frame, to_frame(frame, self.post_map.posts) / self.bl
+        if self._shape is None or self.percept is None or not self.percept.contacts:
+            return None, np.zeros((0, 2))
+        pose = np.zeros(3)
+        frame = marker_frame(markers_on_chain(self.chain, self._shape, pose, self.marker_s))
+        head, tail = link_segments(self.chain, self._shape, frame="com-mean", g=pose)
+        out = []
+        for c in self.percept.contacts:
+            a, b = head[c.link], tail[c.link]
+            u = (a - b) / float(np.hypot(*(a - b)))
+            left = np.array([-u[1], u[0]])
+            out.append(0.5 * (a + b) + c.side * left * (0.5 * self.robot.width_m + self.post_radius))
+        return None, to_frame(frame, np.array(out)) / self.bl
+
+    def _recovery_trigger(self, t: float, frame: np.ndarray | None, posts: np.ndarray) -> str | None:
+        s = self.settings
+        if self.mode == "proprioceptive":
+            head = self.percept is not None and any(c.link == 0 for c in self.percept.contacts)
+            self._head_ticks = self._head_ticks + 1 if head else 0
+            if self._head_ticks > s.decisions_per_cycle:
+                return f"head contact held {self._head_ticks} decision points (a cycle)"
+            return None
+        assert frame is not None and self.percept is not None
+        if any(c.link == 0 for c in self.percept.contacts) and self._midline is not None:
+            tip, nxt = self._midline[0], self._midline[1]
+            axis = tip - nxt
+            for c in self.percept.contacts:
+                if c.link != 0 or c.post is None or self.post_map is None:
+                    continue
+                d = self.post_map.posts[c.post] - tip
+                cosang = float(axis @ d) / (float(np.hypot(*axis)) * float(np.hypot(*d)) + 1e-12)
+                if cosang >= math.cos(math.radians(s.frontal_deg)):
+                    return f"frontal head contact with post {c.post}"
+        assert self._tick is not None
+        old = [f for k, f in self._frames if k == self._tick - s.decisions_per_cycle]
+        if old:
+            adv = float(to_frame(old[0], frame[None, :2])[0, 0]) / self.bl
+            if adv < s.no_progress_bl:
+                return f"no progress: {adv:+.3f} BL in the last cycle"
+        return None
+
+    def _choose(self, t: float, posts: np.ndarray) -> GaitRequest | None:
+        s, atlas = self.settings, self.atlas
+        near = posts[atlas.in_grid(posts)] if len(posts) else posts
+        ng, npp = len(atlas.gaits), atlas.phases.size
+        score = np.empty((ng, npp))
+        steer = 0.0
+        if not len(near) and len(posts):
+            ahead = posts[posts[:, 0] > atlas.x_bl[0]]
+            if len(ahead):
+                nearest = ahead[np.argmin(np.hypot(ahead[:, 0], ahead[:, 1]))]
+                steer = math.copysign(1.0, float(nearest[1]))
+        for gi in range(ng):
+            for pi in range(npp):
+                o = atlas.predict(gi, pi, near)
+                score[gi, pi] = o[0] - s.jam_penalty_bl * o[3] + s.steer_bl_per_rad * steer * o[2]
+        cur_gi = atlas.gaits.index(self._gait) if self._gait in atlas.gaits else None
+        stay = -math.inf
+        if cur_gi is not None and self._direction == 1:
+            cur_pi = int(np.argmin(np.abs(np.remainder(atlas.phases - self._gait_phase + 0.5, 1.0) - 0.5)))
+            stay = float(score[cur_gi, cur_pi])
+        gi, pi = (int(v) for v in np.unravel_index(int(np.argmax(score)), score.shape))
+        best = float(score[gi, pi])
+        if best < stay + s.switch_margin_bl:
+            return None
+        what = f"{len(near)} post(s) in reach" if len(near) else (
+            f"no post in reach, steering {'left' if steer > 0 else 'right'}" if steer else "no post known")
+        return self._request(atlas.gaits[gi], float(atlas.phases[pi]), 1,
+                             f"atlas: {what}; predicts {best:+.3f} BL/cycle (staying {stay:+.3f})", t)
 
     def status(self) -> dict[str, str]:
         """Key/values for diagnostics (the node publishes them)."""
-        return {
+        out = {
             "mode": self.mode,
             "gait": self._gait or "",
-            "state": f"fallback: {self._fallback}" if self._fallback else "closed loop",
+            "direction": "reversed" if self._direction < 0 else "forward",
+            "state": f"fallback: {self._fallback}" if self._fallback else (
+                "closed loop, recovering" if self._recover_until is not None else "closed loop"),
+            "decisions": str(len(self.decisions)),
         }
+        if self._last is not None:
+            out["last_decision"] = self._last.line()
+        if self.percept is not None:
+            out["contacts"] = ", ".join(f"link {c.link} {'left' if c.side > 0 else 'right'}"
+                                        for c in self.percept.contacts) or "none"
+        return out

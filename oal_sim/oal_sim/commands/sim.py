@@ -15,7 +15,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                     "(oal_sim.world) in an arena of config/arenas, and write the body pose, link "
                     "poses, contacts and markers (CSV), a summary (JSON), a picture, time series "
                     "and an animated GIF into --out.")
-    p.add_argument("--gait", required=True, help="gait name in the gait library (oal gaits list)")
+    p.add_argument("--gait", help="gait name in the gait library (oal gaits list); with --controller the "
+                                   "gait it starts on (default: its open-loop gait)")
     p.add_argument("--gait-file", help="gait library file (default: every config/gaits/*.yaml)")
     p.add_argument("--arena", help="arena name in config/arenas or a YAML path (or use --post-at)")
     p.add_argument("--post-at", metavar="I0:SIDE[:PHASE]",
@@ -64,6 +65,17 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--no-animation", action="store_true", help="skip the GIF (faster)")
     p.add_argument("--gif-frames", type=int, default=150, help="frames of the GIF (default 150)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--controller", metavar="MODE", default=None,
+                   help="closed loop (oal_sim.closed_loop): MODE lab (post map + marker midline) or "
+                        "proprioceptive (servo positions and present load); the summary lists its decisions")
+    p.add_argument("--post-map", default=None,
+                   help="lab mode: the measured post map (arena file); default: the arena's own posts")
+    p.add_argument("--mocap-noise", type=float, default=0.0,
+                   help="lab mode: marker noise sd in m (default 0)")
+    p.add_argument("--atlas", default=None, help="controller atlas file (default config/control/atlas.json)")
+    p.add_argument("--start-phase", type=float, default=None,
+                   help="with --controller and --arena: the gait phase (fraction of a cycle) the ramp "
+                        "leads into (default 0)")
     p.set_defaults(func=run)
 
 
@@ -85,6 +97,7 @@ def run(args: argparse.Namespace) -> int:
     from oal_description.robot import load_robot
     from oal_gait.gaits.library import GaitLibraryError, check_gait_for_robot, find_gait
     from oal_gait.mechanics.rft import CoulombFriction, ground_from_name
+    from oal_sim.closed_loop import ClosedLoopError, closed_loop_trial
     from oal_sim.plots import animate_trial, plot_timeseries, plot_trial
     from oal_sim.post_at import PostAtError, contact_phase, parse_post_at, post_at_arena
     from oal_sim.world import DEFAULT_COMPLIANCE_M_PER_N, ShapeDrive, World, WorldError, simulate_gait
@@ -100,7 +113,27 @@ def run(args: argparse.Namespace) -> int:
         raise SystemExit("oal sim: give exactly one of --arena and --post-at")
     if args.cycles < 1:
         raise SystemExit(f"oal sim: --cycles must be >= 1, got {args.cycles}")
+    if args.controller is not None:
+        from oal_control.controller import MODES
+
+        if args.controller not in MODES:
+            raise SystemExit(
+                f"oal sim: --controller must be one of {', '.join(MODES)}, got {args.controller!r}")
+        if args.ramp is not None:
+            raise SystemExit("oal sim: --controller ramps in over half a period (or starts in shape with "
+                             "--post-at): no --ramp")
+        if args.servo != "ax12a" or args.amplitude_scale != 1.0 or args.ground != "coulomb":
+            raise SystemExit("oal sim: --controller runs the ax12a servos on coulomb ground at amplitude 1")
+    elif args.gait is None:
+        raise SystemExit("oal sim: --gait is required (or --controller MODE)")
+    if args.start_phase is not None and (args.controller is None or args.post_at is not None
+                                         or not 0.0 <= args.start_phase < 1.0):
+        raise SystemExit("oal sim: --start-phase needs --controller and --arena and a value in [0, 1)")
     robot = load_robot()
+    if args.gait is None:
+        from oal_control.controller import DecisionSettings
+
+        args.gait = DecisionSettings().open_loop_gait
     try:
         gait = find_gait(args.gait, args.gait_file)
         check_gait_for_robot(gait, robot.yaw_joint_names, robot.yaw_limits_rad(), args.amplitude_scale)
@@ -134,9 +167,24 @@ def run(args: argparse.Namespace) -> int:
         r0 = drive.angles(np.array((-ramp if ramp > 0 else 0.0) + phase * args.period))
         world = World(robot, arena, ground, r0=r0, servo=args.servo, compliance_m_per_n=compliance)
         t0 = time.perf_counter()
-        rec = simulate_gait(world, drive, args.cycles, args.steps_per_cycle, args.mocap_hz, start_phase=phase)
+        closed: dict[str, object] = {}
+        if args.controller is not None:
+            if args.start_phase is not None:
+                phase = args.start_phase
+            run_cl = closed_loop_trial(robot, world, args.controller, args.gait, args.period, args.cycles,
+                                       args.steps_per_cycle, phase, ramp=args.post_at is None,
+                                       post_map=args.post_map, atlas=args.atlas,
+                                       mocap_noise_m=args.mocap_noise)
+            rec = run_cl.record
+            closed = {k: v for k, v in run_cl.summary(robot.body_length_m).items()
+                      if k in ("decisions", "switches", "decision_ms_max", "decision_ms_mean",
+                               "fallback_steps")}
+            closed["controller"] = args.controller
+        else:
+            rec = simulate_gait(world, drive, args.cycles, args.steps_per_cycle, args.mocap_hz,
+                                start_phase=phase)
         wall = time.perf_counter() - t0
-    except WorldError as exc:
+    except (WorldError, ClosedLoopError) as exc:
         raise SystemExit(f"oal sim: {exc}") from None
     bl = robot.body_length_m
     summary = {
@@ -154,6 +202,7 @@ def run(args: argparse.Namespace) -> int:
         "amplitude_scale": args.amplitude_scale,
         "body_length_m": bl,
         **rec.summary(bl),
+        **closed,
         "wall_time_s": wall,
         "real_time_factor": float(rec.t[-1] - rec.t[0]) / wall,
         "out": str(out),
@@ -215,7 +264,8 @@ def run(args: argparse.Namespace) -> int:
         for k, tm in enumerate(rec.marker_t):
             for i, (x, y) in enumerate(rec.markers[k]):
                 w.writerow([f"{tm:.6f}", i, f"{x:.6f}", f"{y:.6f}"])
-    title = f"{gait.name} in {arena.name}"
+    title = f"{gait.name} in {arena.name}" if args.controller is None else (
+        f"closed loop ({args.controller}) in {arena.name}")
     lengths = world.chain.link_lengths
     plot_trial(rec, arena, lengths, robot.width_m, out / "trial.png", title)
     plot_timeseries(rec, bl, out / "timeseries.png", title)
@@ -240,6 +290,7 @@ def run(args: argparse.Namespace) -> int:
             + f"; contact time {summary['contact_time_fraction']:.2f}; "
             f"max joint torque {summary['max_joint_torque_nm']:.3f} N m"
             + ("; JAMMED" if summary["jammed"] else "")
+            + (f"; {len(summary['decisions'])} decisions" if args.controller else "")
             + f"; real-time factor {summary['real_time_factor']:.1f}x"
         )
         print(
