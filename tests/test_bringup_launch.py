@@ -107,6 +107,32 @@ def test_sim_launch_file(share, env):
         load_launch(share / "sim.launch.xml", {"ttty": "/tmp/t"}, env)
 
 
+@pytest.mark.parametrize("name", ["sim.launch.xml", "robot.launch.xml"])
+def test_controller_argument_adds_the_controller_node(share, env, name):
+    base = {"params": str(PARAMS), "tty": "/tmp/t"} if name == "sim.launch.xml" else {"params": str(PARAMS)}
+    if name == "robot.launch.xml":
+        base["post_map"] = "/lab/posts.yaml"
+    assert "controller" not in [n.name for n in load_launch(share / name, base, env)]  # none: open loop
+    nodes = load_launch(share / name, {**base, "controller": "lab", "post_map_seed": "7"}, env)
+    names = [n.name for n in nodes]
+    assert names.index("gait_generator") < names.index("controller")
+    node = next(n for n in nodes if n.name == "controller")
+    cmd = list(node.cmd)
+    assert str(_exe(node)) == "oal_control/lib/oal_control/controller"
+    post_map = "sparse_posts" if name == "sim.launch.xml" else "/lab/posts.yaml"  # sim: the arena itself
+    assert "mode:='lab'" in cmd and f"post_map_file:={post_map!r}" in cmd and "post_map_seed:=7" in cmd, cmd
+
+
+def test_equals_substitutions(prefix):
+    text = """<launch><arg name="c" default="none"/>
+      <node pkg="p" exec="a" name="on" if="$(not-equals $(var c) none)"/>
+      <node pkg="p" exec="b" name="off" if="$(equals $(var c) none)"/></launch>"""
+    assert [n.name for n in _load(prefix, text)] == ["off"]
+    assert [n.name for n in _load(prefix, text, {"c": "lab"})] == ["on"]
+    with pytest.raises(LaunchError, match=r"\$\(equals A B\) takes two values"):
+        _load(prefix, '<launch><node pkg="p" exec="a" if="$(equals x)"/></launch>')
+
+
 # ----------------------------------------------------------------------------- the subset, on a fake prefix
 
 

@@ -1,16 +1,27 @@
 <?xml version="1.0"?>
 <!-- One experiment's nodes, shared by robot.launch.xml and sim.launch.xml: the gait generator
      from the experiment's params file (config/params/<experiment>.yaml) and, with record:=true,
-     a trial recorder for the whole session. With record:=false `oal trial` records each trial. -->
+     a trial recorder for the whole session. With record:=false `oal trial` records each trial.
+     controller:=lab|proprioceptive adds the closed-loop controller (oal_control), which switches the
+     generator's gait at run time and sets the driver's compliance; none (default) = open loop. -->
 <launch>
   <arg name="params" description="the experiment's params file (gait_generator parameters)"/>
   <arg name="record" default="true" description="run a trial_recorder for the whole session (true|false)"/>
   <arg name="output_dir" default="$(env HOME)/oal_bags" description="directory the recorder creates its bag in"/>
   <arg name="trial_name" default="" description="bag directory name ('' = UTC date and time)"/>
   <arg name="arena" default="" description="arena name or file, recorded in the bag's sidecar"/>
+  <arg name="controller" default="none" description="closed-loop controller: none | lab | proprioceptive"/>
+  <arg name="post_map" default="" description="the controller's post map: an arena file of the posts as measured (lab mode)"/>
+  <arg name="post_map_seed" default="-1" description="seed of a random post map file (-1 = the file's)"/>
 
   <node pkg="oal_gait" exec="gait_generator" name="gait_generator" output="screen">
     <param from="$(var params)"/>
+  </node>
+  <node pkg="oal_control" exec="controller" name="controller" output="screen"
+        if="$(not-equals $(var controller) none)">
+    <param name="mode" value="$(var controller)"/>
+    <param name="post_map_file" value="$(var post_map)"/>
+    <param name="post_map_seed" value="$(var post_map_seed)"/>
   </node>
   <node pkg="oal_tracking" exec="trial_recorder" name="trial_recorder" output="screen" if="$(var record)">
     <param name="output_dir" value="$(var output_dir)"/>

@@ -14,6 +14,9 @@
   <arg name="record" default="true" description="run a trial_recorder for the whole session (true|false)"/>
   <arg name="output_dir" default="$(env HOME)/oal_bags" description="directory the recorder creates its bag in"/>
   <arg name="trial_name" default="" description="bag directory name ('' = UTC date and time)"/>
+  <arg name="controller" default="none" description="closed-loop controller: none | lab | proprioceptive"/>
+  <arg name="post_map" default="" description="the controller's post map (lab mode): an arena file of the posts, as the lab measured them"/>
+  <arg name="post_map_seed" default="-1" description="seed of a random post map file (-1 = the file's)"/>
   <arg name="arena" default="" description="arena name or file, recorded in the bag's sidecar"/>
 
   <node pkg="oal_driver" exec="ax12_driver" name="ax12_driver" output="screen">
@@ -28,5 +31,8 @@
     <arg name="output_dir" value="$(var output_dir)"/>
     <arg name="trial_name" value="$(var trial_name)"/>
     <arg name="arena" value="$(var arena)"/>
+    <arg name="controller" value="$(var controller)"/>
+    <arg name="post_map" value="$(var post_map)"/>
+    <arg name="post_map_seed" value="$(var post_map_seed)"/>
   </include>
 </launch>

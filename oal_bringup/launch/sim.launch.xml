@@ -23,6 +23,9 @@
   <arg name="record" default="true" description="run a trial_recorder for the whole session (true|false)"/>
   <arg name="output_dir" default="$(env HOME)/oal_bags" description="directory the recorder creates its bag in"/>
   <arg name="trial_name" default="" description="bag directory name ('' = UTC date and time)"/>
+  <arg name="controller" default="none" description="closed-loop controller: none | lab | proprioceptive"/>
+  <arg name="post_map" default="$(var arena)" description="the controller's post map (lab mode): an arena file of the posts (default: the simulated arena)"/>
+  <arg name="post_map_seed" default="-1" description="seed of a random post map file (-1 = the file's; give the same as seed)"/>
 
   <!-- args: "option=$(var x)" keeps an empty value one argument under ros2 launch too (it splits
        the text around a substitution by itself, so quotes around one do not work there) -->
@@ -54,5 +57,8 @@
     <arg name="output_dir" value="$(var output_dir)"/>
     <arg name="trial_name" value="$(var trial_name)"/>
     <arg name="arena" value="$(var arena)"/>
+    <arg name="controller" value="$(var controller)"/>
+    <arg name="post_map" value="$(var post_map)"/>
+    <arg name="post_map_seed" value="$(var post_map_seed)"/>
   </include>
 </launch>

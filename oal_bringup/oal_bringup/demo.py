@@ -42,6 +42,8 @@ from oal_tracking.trials.plots import write_report
 from oal_tracking.trials.runner import TrialPlan, run_trial
 from oal_tracking.trials.runner_node import RosStack
 
+CONTROLLER_MODES = ("lab", "proprioceptive")
+
 
 class DemoError(RuntimeError):
     """The demo could not run to the end (the message says which step and why)."""
@@ -64,6 +66,9 @@ class DemoConfig:
     out_dir: Path = Path("out/demo")
     run_name: str | None = None
     analyze: bool = True
+    # closed loop: the controller node (lab | proprioceptive) switches the gait at run time; the gait
+    # above is its start gait (ramp: half a period, as the batch closed loop `oal sim --controller`)
+    controller: str | None = None
 
     def check(self) -> None:
         if self.cycles < 1:
@@ -74,6 +79,8 @@ class DemoConfig:
                 raise DemoError(f"{name} must be a finite number > 0, got {value}")
         if not (math.isfinite(self.ramp_s) and self.ramp_s >= 0):
             raise DemoError(f"ramp_s must be >= 0, got {self.ramp_s}")
+        if self.controller is not None and self.controller not in CONTROLLER_MODES:
+            raise DemoError(f"controller must be one of {CONTROLLER_MODES}, got {self.controller!r}")
 
 
 @dataclass
@@ -87,6 +94,7 @@ class DemoResult:
     wall_time_s: float = 0.0
     exit_codes: dict[str, int | None] = field(default_factory=dict)
     free_ground: dict[str, Any] = field(default_factory=dict)
+    batch_closed_loop: dict[str, Any] = field(default_factory=dict)
 
 
 def _readiness(tty: Path) -> dict[str, launcher.Readiness]:
@@ -97,6 +105,7 @@ def _readiness(tty: Path) -> dict[str, launcher.Readiness]:
         "ax12_driver": launcher.Readiness(pattern="torque on, running", timeout_s=40.0),
         "mocap_bridge": launcher.Readiness(pattern="NatNet"),
         "gait_generator": launcher.Readiness(pattern="gait '"),
+        "controller": launcher.Readiness(pattern="deciding at"),
     }
 
 
@@ -115,6 +124,8 @@ def _sim_nodes(cfg: DemoConfig, env: dict[str, str], run_dir: Path, tty: Path, s
         "truth_csv": str(truth_csv), "arena_json": str(arena_file), "record": "false",
         # joint torques in N m need the dry-friction force scale: no load feedback on viscous ground
         "load_port": str(load_port) if cfg.ground == "coulomb" else "",
+        "controller": cfg.controller or "none", "post_map": cfg.arena,
+        "post_map_seed": "-1" if cfg.seed is None else str(cfg.seed),
     }
     try:
         sim = PackageIndex.from_env(env).share("oal_bringup") / "launch" / "sim.launch.xml"
@@ -161,6 +172,8 @@ def run_demo(cfg: DemoConfig, log: Any = print) -> DemoResult:
     if cfg.analyze:
         result.report = _analyze(result)
         result.free_ground = free_ground_reference(cfg)
+        if cfg.controller is not None:
+            result.batch_closed_loop = batch_closed_loop_reference(cfg)
     result.wall_time_s = time.monotonic() - t_start
     return result
 
@@ -224,6 +237,26 @@ def free_ground_reference(cfg: DemoConfig, arena: str = "free") -> dict[str, Any
         "displacement_per_cycle_bl": s["displacement_per_cycle_bl"],
         "mean_displacement_per_cycle_bl": s["mean_displacement_per_cycle_bl"],
         "post_contacts": s["post_contacts"],
+    }
+
+
+def batch_closed_loop_reference(cfg: DemoConfig, steps_per_cycle: int = 80) -> dict[str, Any]:
+    """The same closed loop (controller mode, start gait, arena, seed, period, cycles) run in batch by
+    oal_sim.closed_loop (`oal sim --controller`): what the ROS demo's displacement is compared with."""
+    from oal_sim.closed_loop import closed_loop_trial  # the batch closed loop: only with --controller
+
+    assert cfg.controller is not None
+    robot = load_robot()
+    arena = load_arena(cfg.arena, robot, seed=cfg.seed)
+    world = World(robot, arena, cfg.ground)
+    run = closed_loop_trial(robot, world, cfg.controller, cfg.gait, cfg.period_s, cfg.cycles, steps_per_cycle,
+                            0.0)
+    s = run.summary(robot.body_length_m)
+    return {
+        "displacement_per_cycle_bl": s["displacement_per_cycle_bl"],
+        "mean_displacement_per_cycle_bl": s["mean_displacement_per_cycle_bl"],
+        "decisions": s["decisions"],
+        "steps_per_cycle": steps_per_cycle,
     }
 
 

@@ -8,7 +8,9 @@ files" / "Using XML, YAML and Python for ROS 2 launch files"):
   ``node`` (pkg, exec, name, namespace, output, args) with ``param`` (name + value, or
   from) and ``remap`` (from, to), ``include`` (file) with ``arg`` (name, value),
   ``group``; ``if`` / ``unless`` on node, include and group;
-- substitutions ``$(var NAME)``, ``$(find-pkg-share PKG)``, ``$(env NAME [DEFAULT])``.
+- substitutions ``$(var NAME)``, ``$(find-pkg-share PKG)``, ``$(env NAME [DEFAULT])``,
+  ``$(equals A B)`` and ``$(not-equals A B)`` ("true" / "false": launch's EqualsSubstitution, for
+  conditions like ``if="$(not-equals $(var controller) none)"``).
 
 Anything else (a tag, an attribute, a substitution) is refused by name with its file and
 line. Variables are scoped as launch scopes them: a group or an include works on a copy,
@@ -28,7 +30,7 @@ from xml.parsers import expat
 import yaml
 
 TAGS = ("launch", "arg", "let", "node", "param", "remap", "include", "group")
-SUBSTITUTIONS = ("var", "find-pkg-share", "env")
+SUBSTITUTIONS = ("var", "find-pkg-share", "env", "equals", "not-equals")
 OUTPUTS = ("screen", "log", "both")
 _CONDITION = frozenset({"if", "unless"})
 _ATTRIBUTES: dict[str, frozenset[str]] = {
@@ -209,6 +211,10 @@ def _evaluate(inner: str, scope: _Scope, run: _Run, where: str) -> str:
             return str(run.index.share(args[0]))
         except LaunchError as exc:
             raise LaunchError(f"{where}: {exc}") from None
+    if kind in ("equals", "not-equals"):
+        if len(args) != 2:
+            raise LaunchError(f"{where}: $({kind} A B) takes two values, got {args}")
+        return "true" if (args[0] == args[1]) == (kind == "equals") else "false"
     if not 1 <= len(args) <= 2:
         raise LaunchError(f"{where}: $(env NAME [DEFAULT]) takes a name and an optional default, got {args}")
     if args[0] in run.env:

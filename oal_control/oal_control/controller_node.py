@@ -34,7 +34,7 @@ from rclpy.qos import qos_profile_sensor_data
 from rclpy.task import Future
 from sensor_msgs.msg import JointState, PointCloud2
 
-from oal_control.controller import Controller
+from oal_control.controller import Controller, ControllerError
 from oal_control.controller_settings import (
     NODE_NAME,
     PARAMETERS,
@@ -67,7 +67,7 @@ class ControllerNode(node_shell.ShellNode):
         self.log_robot_file(self.robot.source)
         self.settings: ControllerSettings = settings_from_parameters(values, self.robot)
         s = self.settings
-        self.ctrl = Controller(self.robot, s.decision, s.post_map, s.mode)
+        self.ctrl = Controller(self.robot, s.decision, s.post_map, s.mode, atlas=s.atlas)
         self._yaw = list(self.robot.yaw_joint_names)
         self._n_markers = len(self.robot.marker_s_m)
         self._commanded: np.ndarray | None = None
@@ -244,7 +244,7 @@ class ControllerNode(node_shell.ShellNode):
 def run(stop: Stop, argv: list[str]) -> int:
     """The controller under the node shell (bad parameters, post map or robot description: exit 2)."""
     return node_shell.run(NODE_NAME, ControllerNode, stop, argv,
-                          config_errors=(RobotConfigError, ParameterError))
+                          config_errors=(RobotConfigError, ParameterError, ControllerError))
 
 
 def main(argv: list[str] | None = None) -> int:

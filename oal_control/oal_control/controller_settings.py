@@ -7,6 +7,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
+from oal_control.atlas import Atlas, AtlasError, load_atlas
 from oal_control.controller import MODES, DecisionSettings
 from oal_description.arena import Arena, ArenaConfigError, load_arena
 from oal_description.params import ROBOT_FILE, Param, ParameterError, ParamTable
@@ -24,6 +27,8 @@ PARAMETERS = ParamTable(
         Param("post_map_file", "str", "", "the posts as the lab measured them: an arena file (path, or a "
               "name under config/arenas); required in lab mode, optional in proprioceptive mode"),
         Param("post_map_seed", "int", -1, "seed of a random arena file (-1 = the file's own)", low=-1),
+        Param("atlas_file", "str", "", "the controller's atlas of one-post outcomes (oal control-atlas); "
+              "empty = config/control/atlas.json"),
         Param("rate_hz", "float", 20.0, "decision rate: Controller.decide is called this often (Hz)",
               low=0.0, high=MAX_RATE_HZ, low_open=True),
         Param("stale_s", "float", 0.5, "perception older than this (mocap midline in lab mode, joint "
@@ -51,6 +56,7 @@ class ControllerSettings:
     driver: str
     diagnostics_period_s: float
     decision: DecisionSettings
+    atlas: Atlas
 
 
 def settings_from_parameters(values: Mapping[str, Any], robot: Robot) -> ControllerSettings:
@@ -63,8 +69,14 @@ def settings_from_parameters(values: Mapping[str, Any], robot: Robot) -> Control
             post_map = load_arena(v["post_map_file"], robot, seed=seed)
         except ArenaConfigError as exc:
             raise ParameterError(f"post_map_file: {exc}") from None
+        # the posts only (walls are not what the controller plans with), as the batch closed loop
+        post_map = dataclasses.replace(post_map, walls=np.zeros((0, 2, 2)))
     elif v["mode"] == "lab":
         raise ParameterError("post_map_file: lab mode needs the post map (an arena file of the posts)")
+    try:
+        atlas = load_atlas(v["atlas_file"] or None)
+    except AtlasError as exc:
+        raise ParameterError(f"atlas_file: {exc}") from None
     decision = DecisionSettings()
     if "stale_s" in {f.name for f in dataclasses.fields(DecisionSettings)}:
         decision = dataclasses.replace(decision, stale_s=v["stale_s"])
@@ -77,4 +89,5 @@ def settings_from_parameters(values: Mapping[str, Any], robot: Robot) -> Control
         driver=v["driver"],
         diagnostics_period_s=v["diagnostics_period_s"],
         decision=decision,
+        atlas=atlas,
     )

@@ -22,11 +22,16 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument("--cycles", type=int, default=3, help="gait cycles (default: %(default)s)")
     p.add_argument("--period", type=float, default=4.0, help="gait period, s (default: %(default)s)")
-    p.add_argument("--ramp", type=float, default=1.0, help="ramp in/out, s (default: %(default)s)")
+    p.add_argument("--ramp", type=float, default=None,
+                   help="ramp in/out, s (default: 1, with --controller half a period)")
     p.add_argument("--seed", type=int, default=None, help="seed of a random arena (default: the file's)")
     p.add_argument("--ground", choices=("coulomb", "viscous"), default="coulomb", help="ground model")
     p.add_argument("--out", default="out/demo", help="output directory (default: %(default)s)")
     p.add_argument("--name", default=None, help="run directory name (default: <UTC time>_<gait>_<arena>)")
+    p.add_argument("--controller", choices=("lab", "proprioceptive"), default=None,
+                   help="closed loop: add the controller node (oal_control) in this mode; --gait is its "
+                        "start gait, the ramp half a period (as `oal sim --controller`), and the batch "
+                        "closed loop of the same arena, seed and period is run beside it for comparison")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=run)
 
@@ -44,11 +49,12 @@ def run(args: argparse.Namespace) -> int:
         arena=args.arena,
         cycles=args.cycles,
         period_s=args.period,
-        ramp_s=args.ramp,
+        ramp_s=args.ramp if args.ramp is not None else (0.5 * args.period if args.controller else 1.0),
         seed=args.seed,
         ground=args.ground,
         out_dir=Path(args.out),
         run_name=args.name,
+        controller=args.controller,
     )
     log = (
         (lambda text: print(text, file=sys.stderr, flush=True))
@@ -77,6 +83,16 @@ def run(args: argparse.Namespace) -> int:
         "p_detrimental": res.report.get("p_detrimental"),
         "free_ground_displacement_per_cycle_bl": res.free_ground.get("mean_displacement_per_cycle_bl"),
     }
+    if args.controller:
+        batch = res.batch_closed_loop.get("mean_displacement_per_cycle_bl")
+        summary.update({
+            "controller": args.controller,
+            "decisions": len(bag.get("decisions", [])),
+            "batch_closed_loop_displacement_per_cycle_bl": batch,
+            "batch_closed_loop_decisions": len(res.batch_closed_loop.get("decisions", [])),
+            "ros_minus_batch_bl_per_cycle": (None if batch is None or not bag
+                                             else bag["displacement_per_cycle_bl"] - batch),
+        })
     if args.json:
         print(json.dumps(summary, indent=2))
         return 0
@@ -95,6 +111,13 @@ def run(args: argparse.Namespace) -> int:
         if bag and args.arena != "free":
             gain = bag["displacement_per_cycle_bl"] - free
             print(f"  the posts {'help' if gain > 0 else 'hinder'}: {gain:+.3f} BL/cycle against free ground")
+    if args.controller and summary.get("ros_minus_batch_bl_per_cycle") is not None:
+        print(f"  closed loop ({args.controller}): {summary['decisions']} gait switches in the ROS stack; "
+              "the "
+              f"batch closed loop of the same arena, seed and period: "
+              f"{summary['batch_closed_loop_displacement_per_cycle_bl']:+.3f} BL/cycle "
+              f"({summary['batch_closed_loop_decisions']} decisions), ROS - batch "
+              f"{summary['ros_minus_batch_bl_per_cycle']:+.3f} BL/cycle")
     print(f"  bag:      {res.bag_dir}")
     print(f"  report:   {summary['report']}")
     print(f"  pictures: {Path(summary['report']).parent if summary['report'] else '-'}")

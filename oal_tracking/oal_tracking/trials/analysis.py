@@ -28,6 +28,9 @@ from oal_tracking.trials.bagio import BagError, read_bag
 from oal_tracking.trials.sidecar import SidecarError, read_sidecar
 
 MIDLINE, POSE, GAIT_STATE = "/mocap/midline", "/mocap/body_pose", "/gait_state"
+#: the closed-loop controller's decisions (layout: oal_control.decision_codec, a layer above this one;
+#: the analysis reads the keys it draws: t, gait, direction, outcome of the status named "controller")
+DECISIONS, DECISION_STATUS = "/controller/decisions", "controller"
 JOINT_COMMANDS, JOINT_STATES = "/joint_commands", "/joint_states"
 PARAMETERS = ("phi", "theta", "amplitude", "fs", "period_s")
 
@@ -58,6 +61,34 @@ class TrialData:
     gait_parameters: dict[str, Any]
     sidecar: dict[str, Any] | None
     warnings: list[str] = field(default_factory=list)
+    decisions: list[Decision] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class Decision:
+    """A gait switch the controller made (accepted by the generator), for the trajectory picture."""
+
+    t: float  # s from the bag's first message
+    gait: str
+    direction: int
+    reason: str
+
+
+def _decisions(msgs: list[tuple[int, Any]], t0: int, bag: Path) -> list[Decision]:
+    out: list[Decision] = []
+    for i, (recv, m) in enumerate(msgs):
+        for st in m.status:
+            if st.name != DECISION_STATUS:
+                continue
+            kv = {x.key: x.value for x in st.values}
+            if kv.get("outcome") != "accepted":
+                continue
+            try:
+                out.append(Decision((_stamp_ns(m, recv) - t0) / 1e9, kv["gait"], int(kv["direction"]),
+                                    kv.get("reason", "")))
+            except (KeyError, ValueError) as exc:
+                raise AnalysisError(f"{bag}: {DECISIONS} message {i}: bad decision ({exc})") from None
+    return sorted(out, key=lambda d: d.t)
 
 
 def _stamp_ns(msg: Any, recv_ns: int) -> int:
@@ -116,7 +147,7 @@ def _gait_state(msgs: list[tuple[int, Any]], t0: int, bag: Path) -> tuple[M.Gait
 def load_trial(bag: str | Path, robot: Any) -> TrialData:
     """Decode one trial bag. Raises BagError / AnalysisError with the reason."""
 
-    contents = read_bag(bag, topics=[MIDLINE, POSE, GAIT_STATE, JOINT_COMMANDS, JOINT_STATES])
+    contents = read_bag(bag, topics=[MIDLINE, POSE, GAIT_STATE, JOINT_COMMANDS, JOINT_STATES, DECISIONS])
     contents.require(POSE, GAIT_STATE)
     p = contents.path
     warnings = []
@@ -173,6 +204,7 @@ def load_trial(bag: str | Path, robot: Any) -> TrialData:
         gait_parameters=params,
         sidecar=side,
         warnings=warnings,
+        decisions=_decisions(contents.messages.get(DECISIONS, []), t0, p),
     )
 
 
@@ -289,6 +321,8 @@ def analyze_trial(data: TrialData, robot: Any, arena: Any = None) -> tuple[dict[
         else None,
         "met_detrimental": res.met_detrimental if with_posts else None,
         "joint_tracking_rms_rad": tracking,
+        "decisions": [{"t": d.t, "gait": d.gait, "direction": d.direction, "reason": d.reason}
+                      for d in data.decisions],
         "warnings": data.warnings,
     }
     return out, res

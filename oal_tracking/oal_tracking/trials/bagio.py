@@ -25,6 +25,7 @@ KNOWN_TOPICS: dict[str, str] = {
     "/mocap/body_pose": "geometry_msgs/msg/PoseStamped",
     "/gait_state": "diagnostic_msgs/msg/DiagnosticArray",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+    "/controller/decisions": "diagnostic_msgs/msg/DiagnosticArray",  # oal_control.decision_codec
 }
 
 PARTIAL_DIR = ".partial"

@@ -122,6 +122,13 @@ def trajectory_figure(data: Any, res: M.TrialMetrics, arena: Any, body_length_m:
             xytext=p.xy[sel][0],
             arrowprops={"arrowstyle": "->", "color": "tab:orange"},
         )
+    # the controller's gait switches: where the body was when each took effect, labelled
+    decisions = [d for d in getattr(data, "decisions", []) if p.t.size and p.t[0] <= d.t <= p.t[-1]]
+    for j, d in enumerate(decisions):
+        x, y = np.interp(d.t, p.t, p.xy[:, 0]), np.interp(d.t, p.t, p.xy[:, 1])
+        ax.plot(x, y, "D", color="tab:red", mec="k", ms=6, zorder=6, label="gait switch" if j == 0 else None)
+        ax.annotate(f"{d.gait}{' (rev)' if d.direction < 0 else ''}", (x, y), xytext=(4, 4 + 9 * (j % 3)),
+                    textcoords="offset points", fontsize=6, color="tab:red", zorder=6)
     xs = np.concatenate([p.xy[sel, 0], ml.points[..., 0].ravel() if ml is not None else []])
     ys = np.concatenate([p.xy[sel, 1], ml.points[..., 1].ravel() if ml is not None else []])
     if np.isfinite(xs).any():
