@@ -85,3 +85,31 @@ def test_step_program_torques_lie_on_the_register_law(servo: str) -> None:
     assert np.all(np.abs(got[at_jump]) <= np.broadcast_to(law.punch, e.shape)[at_jump] + tol)
     assert np.abs(got).max() <= law.tau_limit_nm.max() * (1 + 1e-6)
     assert np.any(np.abs(got) > law.punch.max())  # the posts load the joints beyond the punch
+
+
+def test_mock_world_follows_the_servos_compliance_registers_once_they_change() -> None:
+    """The mock bus streams each servo's registers; the World keeps robot.yaml's law for the registers
+    first seen and takes the registers' law when the driver writes new ones (a preset at run time)."""
+    import json
+
+    from oal_driver.mock.bus_server import MockBus
+    from oal_sim.mock_world import LatestMarkers, MockWorld, parse_state_datagram
+
+    bus = MockBus(list(range(1, 12)))
+    world = World(ROBOT, load_arena("free", ROBOT), "coulomb")
+    mock = MockWorld(ROBOT, world, LatestMarkers(world.markers(), 0.03))
+    first = world.servo
+    mock.apply(parse_state_datagram(json.dumps(bus.state()).encode()))
+    assert world.servo is first  # the start-up registers: robot.yaml's servo law stands for them
+    target = load_presets().get("compliant")
+    for s in bus.servos:
+        s.write(26, bytes([4, 4, 128, 128]))
+        s.write(34, (512).to_bytes(2, "little"))
+    state = bus.state()
+    state["t"] = float(state["t"]) + 0.01
+    mock.apply(parse_state_datagram(json.dumps(state).encode()))
+    assert mock.compliance_changes == 1
+    want = compliance_law(ROBOT, target)
+    np.testing.assert_allclose(world.servo.tau_limit_nm, want.tau_limit_nm)
+    np.testing.assert_allclose(world.servo.slopes[0], want.slopes[0])
+    np.testing.assert_allclose(world.servo.punch, want.punch)
