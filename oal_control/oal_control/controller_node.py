@@ -48,7 +48,7 @@ from oal_description.node_entry import Stop, launch
 from oal_description.params import ParameterError
 from oal_description.robot import RobotConfigError, load_robot
 from oal_gait.gaits.state_codec import STATUS_NAME as GAIT_STATUS
-from oal_gait.gaits.state_codec import GaitStateError, decode_gait_state
+from oal_gait.gaits.state_codec import GaitState, GaitStateError, decode_gait_state
 from oal_gait.gaits.switch_request import SWITCH_SERVICE, SwitchRequest
 from oal_tracking.midline_cloud import MidlineCloudError, unpack_midline
 
@@ -75,7 +75,7 @@ class ControllerNode(node_shell.ShellNode):
         self._t_joints: float | None = None
         self._sent = self._accepted = self._refused = 0
         self._compliance: str | None = None
-        self._pending: list[Future] = []
+        self._gait_state: tuple[float, GaitState] | None = None
         self.pub_decisions = self.create_publisher(DiagnosticArray, TOPIC, 10)
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.switch: Client = self.create_client(SetParametersAtomically, f"{s.generator}/{SWITCH_SERVICE}")
@@ -141,15 +141,30 @@ class ControllerNode(node_shell.ShellNode):
         except GaitStateError as exc:
             self.get_logger().warning(f"gait_state refused: {exc}")
             return
-        self.ctrl.on_gait_state(_seconds(msg.header.stamp), gs.gait, gs.cycle, gs.phase, gs.running,
-                                gait_phase=gs.phase if gs.gait_phase is None else gs.gait_phase,
-                                direction=1 if gs.direction is None else gs.direction)
+        self._gait_state = (_seconds(msg.header.stamp), gs)
+        self._feed_gait_state(self._gait_state[0])
+
+    def _feed_gait_state(self, t: float) -> None:
+        """The generator's state at t: the last gait_state (10 Hz and on every change) run on by the
+        clock, so the controller's decision points fall where the generator's phase is now."""
+        if self._gait_state is None:
+            return
+        t0, gs = self._gait_state
+        dt = max(0.0, t - t0) if gs.running else 0.0
+        x = gs.phase + dt / gs.period_s
+        cycle, phase = gs.cycle + math.floor(x), x - math.floor(x)
+        direction = 1 if gs.direction is None else gs.direction
+        gp = (gs.phase if gs.gait_phase is None else gs.gait_phase) + direction * dt / gs.period_s
+        self.ctrl.on_gait_state(t, gs.gait, cycle, phase, gs.running, gait_phase=gp % 1.0,
+                                direction=direction)
 
     # ------------------------------------------------------------------ decisions
     def _decide(self) -> None:
         if self.stop.is_set:
             return
-        req = self.ctrl.decide(self._now())
+        now = self._now()
+        self._feed_gait_state(now)
+        req = self.ctrl.decide(now)
         if req is not None:
             self._send(req)
 
