@@ -6,7 +6,8 @@ Run as ``ros2 run oal_control controller`` or ``oal controller-node``, e.g.
 Interface:
   * parameters: :data:`oal_control.controller_settings.PARAMETERS` (declared with descriptions and
     ranges, validated; the post map loaded and checked at start; unknown keys refused);
-  * subscribes ``mocap/midline`` (sensor_msgs/PointCloud2, oal_tracking.midline_cloud), ``joint_states``
+  * subscribes (the newest message of each fed to the controller at its decision rate)
+    ``mocap/midline`` (sensor_msgs/PointCloud2, oal_tracking.midline_cloud), ``joint_states``
     (the driver: present position, effort = present load in N m), ``joint_commands`` (the goals) and
     ``gait_state`` (oal_gait.gaits.state_codec);
   * calls the generator's ``~/switch`` (rcl_interfaces/srv/SetParametersAtomically,
@@ -76,6 +77,8 @@ class ControllerNode(node_shell.ShellNode):
         self._sent = self._accepted = self._refused = 0
         self._compliance: str | None = None
         self._gait_state: tuple[float, GaitState] | None = None
+        self._midline: tuple[float, np.ndarray, bool] | None = None
+        self._joints: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None
         self.pub_decisions = self.create_publisher(DiagnosticArray, TOPIC, 10)
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.switch: Client = self.create_client(SetParametersAtomically, f"{s.generator}/{SWITCH_SERVICE}")
@@ -105,7 +108,7 @@ class ControllerNode(node_shell.ShellNode):
         valid = bool(m.count == self._n_markers and np.all(m.valid) and np.all(np.isfinite(xy)))
         if valid:
             self._t_midline = t
-        self.ctrl.on_midline(t, xy, valid)
+        self._midline = (t, xy, valid)  # fed to the controller at its next decision tick
 
     def _yaw_values(self, msg: JointState, field: str) -> np.ndarray | None:
         values = list(getattr(msg, field))
@@ -130,7 +133,7 @@ class ControllerNode(node_shell.ShellNode):
         t = _seconds(msg.header.stamp)
         if np.all(np.isfinite(position)):
             self._t_joints = t
-        self.ctrl.on_joints(t, self._commanded, position, load)
+        self._joints = (t, self._commanded.copy(), position, load)  # fed at the next decision tick
 
     def _on_gait_state(self, msg: DiagnosticArray) -> None:
         status = next((st for st in msg.status if st.name == GAIT_STATUS), None)
@@ -163,6 +166,14 @@ class ControllerNode(node_shell.ShellNode):
         if self.stop.is_set:
             return
         now = self._now()
+        # perception at the decision rate (the newest of each stream): a lab chain fit per 120 Hz mocap
+        # frame would be the node's whole budget; the batch loop feeds it at its steps too
+        if self._midline is not None:
+            self.ctrl.on_midline(*self._midline)
+            self._midline = None
+        if self._joints is not None:
+            self.ctrl.on_joints(*self._joints)
+            self._joints = None
         self._feed_gait_state(now)
         req = self.ctrl.decide(now)
         if req is not None:
