@@ -145,3 +145,14 @@ def test_a_gait_too_fast_for_the_servos_is_refused():
     sch.start(0.0)
     with pytest.raises(ScheduleError, match=r"needs .* rad/s, over the joints' speed limit"):
         sch.switch(motion("travelling_wave", 0.2), 2.0, phase=0.0, direction=1)
+
+
+def test_a_switch_whose_blend_outlasts_the_run_leaves_the_run_as_planned():
+    """The speed check looks ahead over the blend; past the run's end it must not end the run early."""
+    fast = motion("travelling_wave", 0.9)
+    sch = GaitSchedule(fast, cycles=1, ramp_s=0.3, speed_limit_rad_s=LIMIT)
+    sch.start(0.0)  # cycle 0.3..1.2, ramp-out 1.2..1.5
+    msg = sch.switch(fast, 1.15, phase=0.75, direction=-1)
+    assert float(msg.split("blended over ")[1].split(" s")[0]) > 0.35  # the blend reaches past 1.5 s
+    assert sch.sample(1.19).state == RUNNING and sch.sample(1.3).state == RAMP_OUT
+    assert sch.sample(1.51).state == IDLE

@@ -219,7 +219,11 @@ class GaitSchedule:
 
     def state(self, t: float) -> str:
         self._advance(t)
-        if self._t_start is None:
+        return self._state_at(t)
+
+    def _state_at(self, t: float) -> str:
+        """The state at t of the run as planned now (no advance: a look ahead changes nothing)."""
+        if self._t_start is None or (self._t_end is not None and t >= self._t_end - _EPS):
             return IDLE
         # on the stop boundary within _EPS, as cycle_phase counts it (else a sample there read
         # 'running' in cycle `cycles`)
@@ -475,8 +479,10 @@ class GaitSchedule:
         )
 
     def _envelope(self, t: float) -> tuple[float, float]:
-        """The ramp envelope and its time derivative at t (1, 0 while running)."""
-        state = self.state(t)
+        """The ramp envelope and its time derivative at t (1, 0 while running; 0 once the run ends)."""
+        state = self._state_at(t)
+        if state == IDLE:
+            return 0.0, 0.0
         assert self._t_start is not None
         if state == RAMP_IN:
             e, de = raised_cosine((t - self._t_start) / self._ramp_in)
