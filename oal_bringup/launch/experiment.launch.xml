@@ -13,6 +13,7 @@
   <arg name="controller" default="none" description="closed-loop controller: none | lab | proprioceptive"/>
   <arg name="post_map" default="" description="the controller's post map: an arena file of the posts as measured (lab mode)"/>
   <arg name="post_map_seed" default="-1" description="seed of a random post map file (-1 = the file's)"/>
+  <arg name="atlas" default="" description="the controller's atlas file ('' = config/control/atlas.json)"/>
 
   <node pkg="oal_gait" exec="gait_generator" name="gait_generator" output="screen">
     <param from="$(var params)"/>
@@ -22,6 +23,7 @@
     <param name="mode" value="$(var controller)"/>
     <param name="post_map_file" value="$(var post_map)"/>
     <param name="post_map_seed" value="$(var post_map_seed)"/>
+    <param name="atlas_file" value="$(var atlas)"/>
   </node>
   <node pkg="oal_tracking" exec="trial_recorder" name="trial_recorder" output="screen" if="$(var record)">
     <param name="output_dir" value="$(var output_dir)"/>

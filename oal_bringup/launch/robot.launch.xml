@@ -17,6 +17,7 @@
   <arg name="controller" default="none" description="closed-loop controller: none | lab | proprioceptive"/>
   <arg name="post_map" default="" description="the controller's post map (lab mode): an arena file of the posts, as the lab measured them"/>
   <arg name="post_map_seed" default="-1" description="seed of a random post map file (-1 = the file's)"/>
+  <arg name="atlas" default="" description="the controller's atlas file ('' = config/control/atlas.json)"/>
   <arg name="arena" default="" description="arena name or file, recorded in the bag's sidecar"/>
 
   <node pkg="oal_driver" exec="ax12_driver" name="ax12_driver" output="screen">
@@ -34,5 +35,6 @@
     <arg name="controller" value="$(var controller)"/>
     <arg name="post_map" value="$(var post_map)"/>
     <arg name="post_map_seed" value="$(var post_map_seed)"/>
+    <arg name="atlas" value="$(var atlas)"/>
   </include>
 </launch>

@@ -26,6 +26,7 @@
   <arg name="controller" default="none" description="closed-loop controller: none | lab | proprioceptive"/>
   <arg name="post_map" default="$(var arena)" description="the controller's post map (lab mode): an arena file of the posts (default: the simulated arena)"/>
   <arg name="post_map_seed" default="-1" description="seed of a random post map file (-1 = the file's; give the same as seed)"/>
+  <arg name="atlas" default="" description="the controller's atlas file ('' = config/control/atlas.json)"/>
 
   <!-- args: "option=$(var x)" keeps an empty value one argument under ros2 launch too (it splits
        the text around a substitution by itself, so quotes around one do not work there) -->
@@ -60,5 +61,6 @@
     <arg name="controller" value="$(var controller)"/>
     <arg name="post_map" value="$(var post_map)"/>
     <arg name="post_map_seed" value="$(var post_map_seed)"/>
+    <arg name="atlas" value="$(var atlas)"/>
   </include>
 </launch>

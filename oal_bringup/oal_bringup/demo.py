@@ -69,6 +69,7 @@ class DemoConfig:
     # closed loop: the controller node (lab | proprioceptive) switches the gait at run time; the gait
     # above is its start gait (ramp: half a period, as the batch closed loop `oal sim --controller`)
     controller: str | None = None
+    atlas: Path | None = None  # the controller's atlas (None: config/control/atlas.json)
 
     def check(self) -> None:
         if self.cycles < 1:
@@ -126,6 +127,7 @@ def _sim_nodes(cfg: DemoConfig, env: dict[str, str], run_dir: Path, tty: Path, s
         "load_port": str(load_port) if cfg.ground == "coulomb" else "",
         "controller": cfg.controller or "none", "post_map": cfg.arena,
         "post_map_seed": "-1" if cfg.seed is None else str(cfg.seed),
+        "atlas": "" if cfg.atlas is None else str(Path(cfg.atlas).resolve()),
     }
     try:
         sim = PackageIndex.from_env(env).share("oal_bringup") / "launch" / "sim.launch.xml"
@@ -250,7 +252,7 @@ def batch_closed_loop_reference(cfg: DemoConfig, steps_per_cycle: int = 80) -> d
     arena = load_arena(cfg.arena, robot, seed=cfg.seed)
     world = World(robot, arena, cfg.ground)
     run = closed_loop_trial(robot, world, cfg.controller, cfg.gait, cfg.period_s, cfg.cycles, steps_per_cycle,
-                            0.0)
+                            0.0, atlas=cfg.atlas)
     s = run.summary(robot.body_length_m)
     return {
         "displacement_per_cycle_bl": s["displacement_per_cycle_bl"],

@@ -32,6 +32,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="closed loop: add the controller node (oal_control) in this mode; --gait is its "
                         "start gait, the ramp half a period (as `oal sim --controller`), and the batch "
                         "closed loop of the same arena, seed and period is run beside it for comparison")
+    p.add_argument("--atlas", default=None,
+                   help="with --controller: the controller's atlas file (default config/control/atlas.json)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=run)
 
@@ -55,6 +57,7 @@ def run(args: argparse.Namespace) -> int:
         out_dir=Path(args.out),
         run_name=args.name,
         controller=args.controller,
+        atlas=Path(args.atlas) if args.atlas else None,
     )
     log = (
         (lambda text: print(text, file=sys.stderr, flush=True))
