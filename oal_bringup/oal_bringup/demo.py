@@ -242,9 +242,10 @@ def free_ground_reference(cfg: DemoConfig, arena: str = "free") -> dict[str, Any
     }
 
 
-def batch_closed_loop_reference(cfg: DemoConfig, steps_per_cycle: int = 80) -> dict[str, Any]:
+def batch_closed_loop_reference(cfg: DemoConfig, steps_per_cycle: int = 100) -> dict[str, Any]:
     """The same closed loop (controller mode, start gait, arena, seed, period, cycles) run in batch by
-    oal_sim.closed_loop (`oal sim --controller`): what the ROS demo's displacement is compared with."""
+    oal_sim.closed_loop as `oal sim --controller` runs it (100 steps per cycle, start phase 0): what the
+    ROS demo's displacement is compared with."""
     from oal_sim.closed_loop import closed_loop_trial  # the batch closed loop: only with --controller
 
     assert cfg.controller is not None
