@@ -15,17 +15,17 @@
   <arg name="post_map_seed" default="-1" description="seed of a random post map file (-1 = the file's)"/>
   <arg name="atlas" default="" description="the controller's atlas file ('' = config/control/atlas.json)"/>
 
-  <node pkg="oal_gait" exec="gait_generator" name="gait_generator" output="screen">
+  <node pkg="oal_gait" exec="gait_generator" name="gait_generator" on_exit="shutdown" output="screen">
     <param from="$(var params)"/>
   </node>
-  <node pkg="oal_control" exec="controller" name="controller" output="screen"
+  <node pkg="oal_control" exec="controller" name="controller" on_exit="shutdown" output="screen"
         if="$(not-equals $(var controller) none)">
     <param name="mode" value="$(var controller)"/>
     <param name="post_map_file" value="$(var post_map)"/>
     <param name="post_map_seed" value="$(var post_map_seed)"/>
     <param name="atlas_file" value="$(var atlas)"/>
   </node>
-  <node pkg="oal_tracking" exec="trial_recorder" name="trial_recorder" output="screen" if="$(var record)">
+  <node pkg="oal_tracking" exec="trial_recorder" name="trial_recorder" on_exit="shutdown" output="screen" if="$(var record)">
     <param name="output_dir" value="$(var output_dir)"/>
     <param name="trial_name" value="$(var trial_name)"/>
     <param name="arena" value="$(var arena)"/>

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from typing import TYPE_CHECKING
 
+from oal_driver.mock.options import optional_port
+
 if TYPE_CHECKING:
     from types import FrameType
 
@@ -87,11 +89,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--bus-load-udp",
-        type=_optional_int,
+        type=optional_port,
         default=None,
         metavar="PORT",
         help="send the simulated yaw joint torques to the mock bus's --load-udp PORT (present load "
-        "and joint_states effort then carry them; '' = none)",
+        "and joint_states effort then carry them; none (or '') = no load feedback)",
     )
     p.set_defaults(func=run)
 
@@ -99,6 +101,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import json
     import signal
+    import sys
     import threading
 
     from oal_description.arena import load_arena
@@ -129,7 +132,13 @@ def run(args: argparse.Namespace) -> int:
         except (GaitLibraryError, PostAtError) as exc:
             raise SystemExit(f"oal mock-world: {exc}") from None
     else:
-        arena = load_arena(args.arena, robot=robot, seed=args.seed)
+        from oal_description.arena import ArenaConfigError
+
+        try:
+            arena = load_arena(args.arena, robot=robot, seed=args.seed)
+        except ArenaConfigError as exc:  # one line (a bad configuration: exit 2), no traceback
+            print(f"oal mock-world: error: --arena: {exc}", file=sys.stderr, flush=True)
+            return 2
     if args.arena_json:
         with open(args.arena_json, "w") as fh:
             json.dump(arena.to_dict(), fh, indent=2)
