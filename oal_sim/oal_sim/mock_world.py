@@ -51,7 +51,7 @@ class ServoReading:
 
     t: float
     present_ticks: dict[int, int]
-    compliance: dict[int, Compliance] | None = None
+    compliance: dict[int, tuple[int, ...]] | None = None  # register values in COMPLIANCE_NAMES order
 
 
 def parse_state_datagram(data: bytes) -> ServoReading:
@@ -61,11 +61,10 @@ def parse_state_datagram(data: bytes) -> ServoReading:
         t = float(msg["t"])
         present = {int(k): int(v) for k, v in msg["present_position"].items()}
         compliance = None
-        if all(n in msg for n in COMPLIANCE_NAMES):
-            compliance = {int(k): Compliance.from_mapping({n: int(msg[n][k]) for n in COMPLIANCE_NAMES},
-                                                          f"servo {k}")
+        if all(n in msg for n in COMPLIANCE_NAMES):  # checked when they change (MockWorld)
+            compliance = {int(k): tuple(int(msg[n][k]) for n in COMPLIANCE_NAMES)
                           for k in msg["present_position"]}
-    except (ValueError, KeyError, TypeError, AttributeError, ComplianceError) as exc:
+    except (ValueError, KeyError, TypeError, AttributeError) as exc:
         raise MockWorldError(f"malformed mock-bus state datagram: {exc}") from None
     if not math.isfinite(t):
         raise MockWorldError("mock-bus state datagram has a non-finite time")
@@ -258,8 +257,8 @@ class MockWorld:
                                                              world.state.r.copy())
         self._csv = csv.writer(truth_csv) if truth_csv is not None else None
         # the servos' compliance registers as first seen (the World's law stands for them) and now
-        self._compliance0: tuple[Compliance, ...] | None = None
-        self._compliance: tuple[Compliance, ...] | None = None
+        self._compliance0: tuple[tuple[int, ...], ...] | None = None
+        self._compliance: tuple[tuple[int, ...], ...] | None = None
         self.compliance_changes = 0
         if self._csv is not None:
             n_markers = len(robot.marker_s_m)
@@ -341,9 +340,15 @@ class MockWorld:
             return
         if now == self._compliance:
             return
+        try:
+            regs = [Compliance.from_mapping(dict(zip(COMPLIANCE_NAMES, v, strict=True)),
+                                            f"servo {j.servo_id}")
+                    for v, j in zip(now, self.robot.yaw_joints, strict=True)]
+        except ComplianceError as exc:
+            raise MockWorldError(f"mock-bus compliance registers: {exc}") from None
         self._compliance = now
         self.compliance_changes += 1
-        self.world.set_servo(list(now))
+        self.world.set_servo(regs)
 
     def _advance(self, t0: float, r0: np.ndarray, r: np.ndarray, dt: float,
                  n: int) -> tuple[StepResult, list[tuple[float, np.ndarray, np.ndarray]]]:
