@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from typing import Any
 
 import numpy as np
@@ -78,6 +79,10 @@ class ControllerNode(node_shell.ShellNode):
         self._compliance: str | None = None
         self._gait_state: tuple[float, GaitState] | None = None
         self._midline: tuple[float, np.ndarray, bool] | None = None
+        self._tick: int | None = None
+        self._next_perception = -math.inf
+        self._perception_s = 0.0
+        self._perceived = 0
         self._joints: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None
         self.pub_decisions = self.create_publisher(DiagnosticArray, TOPIC, 10)
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
@@ -145,36 +150,53 @@ class ControllerNode(node_shell.ShellNode):
             self.get_logger().warning(f"gait_state refused: {exc}")
             return
         self._gait_state = (_seconds(msg.header.stamp), gs)
-        self._feed_gait_state(self._gait_state[0])
 
-    def _feed_gait_state(self, t: float) -> None:
+    def _state_at(self, t: float) -> tuple[str, int, float, bool, float, int] | None:
         """The generator's state at t: the last gait_state (10 Hz and on every change) run on by the
-        clock, so the controller's decision points fall where the generator's phase is now."""
+        clock, so the controller's decision points fall where the generator's phase is now:
+        (gait, cycle, phase, running, gait phase, direction)."""
         if self._gait_state is None:
-            return
+            return None
         t0, gs = self._gait_state
         dt = max(0.0, t - t0) if gs.running else 0.0
         x = gs.phase + dt / gs.period_s
         cycle, phase = gs.cycle + math.floor(x), x - math.floor(x)
         direction = 1 if gs.direction is None else gs.direction
         gp = (gs.phase if gs.gait_phase is None else gs.gait_phase) + direction * dt / gs.period_s
-        self.ctrl.on_gait_state(t, gs.gait, cycle, phase, gs.running, gait_phase=gp % 1.0,
-                                direction=direction)
+        return gs.gait, cycle, phase, gs.running, gp % 1.0, direction
 
-    # ------------------------------------------------------------------ decisions
-    def _decide(self) -> None:
-        if self.stop.is_set:
-            return
-        now = self._now()
-        # perception at the decision rate (the newest of each stream): a lab chain fit per 120 Hz mocap
-        # frame would be the node's whole budget; the batch loop feeds it at its steps too
+    def _feed_perception(self, now: float) -> None:
+        """The newest midline / joint state to the controller, and when the next may go: perception
+        (a chain fit, a quasi-static solve) takes at most `perception_budget` of the node's time."""
+        c0 = time.perf_counter()
         if self._midline is not None:
             self.ctrl.on_midline(*self._midline)
             self._midline = None
         if self._joints is not None:
             self.ctrl.on_joints(*self._joints)
             self._joints = None
-        self._feed_gait_state(now)
+        cost = time.perf_counter() - c0
+        self._perception_s = cost
+        self._perceived += 1
+        b = self.settings.perception_budget
+        self._next_perception = now + cost * (1.0 - b) / b
+
+    # ------------------------------------------------------------------ decisions
+    def _decide(self) -> None:
+        if self.stop.is_set:
+            return
+        now = self._now()
+        state = self._state_at(now)
+        dpc = self.settings.decision.decisions_per_cycle
+        tick = None if state is None else state[1] * dpc + math.floor(state[2] * dpc + 1e-9)
+        at_tick, self._tick = tick != self._tick, tick
+        # perception: at every decision point (as the batch loop), else within its time budget
+        if at_tick or now >= self._next_perception:
+            self._feed_perception(now)
+        if state is not None:
+            gait, cycle, phase, running, gait_phase, direction = state
+            self.ctrl.on_gait_state(now, gait, cycle, phase, running, gait_phase=gait_phase,
+                                    direction=direction)
         req = self.ctrl.decide(now)
         if req is not None:
             self._send(req)
@@ -258,7 +280,8 @@ class ControllerNode(node_shell.ShellNode):
         level = DiagnosticStatus.WARN if stale or state.startswith("fallback") else DiagnosticStatus.OK
         values = {**status, "state": state, f"{source.replace(' ', '_')}_age_s": f"{age:.3f}",
                   "requests": str(self._sent), "accepted": str(self._accepted), "refused": str(self._refused),
-                  "compliance": self._compliance or ""}
+                  "compliance": self._compliance or "", "perception_ms": f"{1e3 * self._perception_s:.1f}",
+                  "perception_updates": str(self._perceived)}
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [DiagnosticStatus(level=level, name=f"{NODE_NAME}: {s.mode}",

@@ -34,6 +34,10 @@ PARAMETERS = ParamTable(
         Param("stale_s", "float", 0.5, "perception older than this (mocap midline in lab mode, joint "
               "states in proprioceptive mode) is a dropout: open loop, reported on diagnostics (s)",
               low=0.0, low_open=True),
+        Param("perception_budget", "float", 0.3, "fraction of the node's time perception may take (a lab "
+              "chain fit or a proprioceptive solve per update): the newest midline / joint state is fed "
+              "at every decision point and otherwise as often as this allows", low=0.0, high=1.0,
+              low_open=True),
         Param("generator", "str", "gait_generator", "the gait generator node (its ~/switch service)",
               nonempty=True),
         Param("driver", "str", "ax12_driver", "the AX-12A driver node (its `compliance` parameter)",
@@ -55,6 +59,7 @@ class ControllerSettings:
     generator: str
     driver: str
     diagnostics_period_s: float
+    perception_budget: float
     decision: DecisionSettings
     atlas: Atlas
 
@@ -88,6 +93,7 @@ def settings_from_parameters(values: Mapping[str, Any], robot: Robot) -> Control
         generator=v["generator"],
         driver=v["driver"],
         diagnostics_period_s=v["diagnostics_period_s"],
+        perception_budget=v["perception_budget"],
         decision=decision,
         atlas=atlas,
     )
