@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     except (DemoError, SupervisorError) as exc:
         print(f"oal demo: failed: {exc}", file=sys.stderr)
         return 1
-    bag = res.report.get("bags", [{}])[0] if res.report else {}
+    bag = (res.report.get("bags") or [{}])[0] if res.report else {}  # none analysed: the report says why
     summary: dict[str, Any] = {
         "run_dir": str(res.run_dir),
         "bag": str(res.bag_dir),
