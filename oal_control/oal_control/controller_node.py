@@ -80,6 +80,7 @@ class ControllerNode(node_shell.ShellNode):
         self._gait_state: tuple[float, GaitState] | None = None
         self._midline: tuple[float, np.ndarray, bool] | None = None
         self._tick: int | None = None
+        self._progress: float | None = None  # cycles + phase of the generator's clock last fed
         self._next_perception = -math.inf
         self._perception_s = 0.0
         self._perceived = 0
@@ -159,8 +160,13 @@ class ControllerNode(node_shell.ShellNode):
             return None
         t0, gs = self._gait_state
         dt = max(0.0, t - t0) if gs.running else 0.0
-        x = gs.phase + dt / gs.period_s
-        cycle, phase = gs.cycle + math.floor(x), x - math.floor(x)
+        x = gs.cycle + gs.phase + dt / gs.period_s
+        if gs.running and self._progress is not None:
+            # the clock runs one way: a later message a little behind the extrapolation of the one
+            # before must not take a decision point back (the controller would decide it again)
+            x = max(x, self._progress)
+        self._progress = x if gs.running else None
+        cycle, phase = math.floor(x), x - math.floor(x)
         direction = 1 if gs.direction is None else gs.direction
         gp = (gs.phase if gs.gait_phase is None else gs.gait_phase) + direction * dt / gs.period_s
         return gs.gait, cycle, phase, gs.running, gp % 1.0, direction
