@@ -6,6 +6,7 @@ Truth comes from the simulator (its contacts, its poses and commands), not from 
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 import pytest
@@ -202,3 +203,29 @@ def test_batch_closed_loop_switches_gait_and_stays_continuous():
     s = run.summary(robot.body_length_m)
     assert s["decisions"][0]["gait"] == "travelling_wave" and len(s["displacement_per_cycle_bl"]) == 2
     assert s["fallback_steps"] == 0
+
+
+# ------------------------------------------------------------------ the command line
+
+
+def _oal(capsys, *args: str) -> tuple[int, str]:
+    from oal_bringup.cli import main
+
+    try:
+        code = main(list(args))
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else 1
+        if not isinstance(exc.code, int):
+            print(exc.code, file=sys.stderr)
+    return code, capsys.readouterr().err
+
+
+def test_sim_controller_bad_input_is_one_line(capsys, tmp_path):
+    code, err = _oal(capsys, "sim", "--controller", "vision", "--arena", "sparse_posts", "--out",
+                     str(tmp_path))
+    assert code != 0 and "--controller must be one of lab, proprioceptive, got 'vision'" in err
+    code, err = _oal(capsys, "sim", "--controller", "lab", "--arena", "sparse_posts", "--post-map",
+                     str(tmp_path / "missing.yaml"), "--cycles", "1", "--out", str(tmp_path))
+    assert code != 0 and "post map" in err and "no such file" in err and len(err.strip().splitlines()) == 1
+    code, err = _oal(capsys, "sim", "--arena", "sparse_posts", "--out", str(tmp_path))
+    assert code != 0 and "--gait is required (or --controller MODE)" in err

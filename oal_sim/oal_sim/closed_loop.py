@@ -50,7 +50,7 @@ class ClosedLoopConfig:
     mocap_noise_m: float = 0.0  # sd of each marker coordinate (lab mode)
     dropouts: tuple[tuple[float, float], ...] = ()  # (t0, t1) s without mocap (lab mode)
     load_noise: bool = True  # the present-load noise, offset and dead band of config (proprio mode)
-    midline_every: int = 4  # lab mode: a midline every this many steps and at every decision point
+    midline_every: int = 12  # lab mode: a midline every this many steps and at every decision point
     seed: int = 0  # noise generators
 
     def __post_init__(self) -> None:
