@@ -55,6 +55,8 @@ class DecisionSettings:
     no_progress_bl: float = 0.02  # lab: a cycle advancing less than this (BL) triggers a reversal
     recovery_cycles: float = 0.5  # cycles the reversed wave runs before deciding again
     frontal_deg: float = 45.0  # lab: a head contact within this angle of the head's axis is detrimental
+    dense_posts: int = 12  # this many known posts within the atlas grid: a dense field, travelling wave
+    dense_gait: str = "travelling_wave"  # the gait of dense fields (the paper's Results D)
 
     def __post_init__(self) -> None:
         for name in ("stale_s", "switch_margin_bl", "jam_penalty_bl", "steer_bl_per_rad", "no_progress_bl",
@@ -62,9 +64,10 @@ class DecisionSettings:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
                 raise ControllerError(f"decision settings: {name} must be a finite number >= 0, got {v!r}")
-        d = self.decisions_per_cycle
-        if isinstance(d, bool) or not isinstance(d, int) or d < 1:
-            raise ControllerError(f"decision settings: decisions_per_cycle must be an integer >= 1, got {d}")
+        for name in ("decisions_per_cycle", "dense_posts"):
+            d = getattr(self, name)
+            if isinstance(d, bool) or not isinstance(d, int) or d < 1:
+                raise ControllerError(f"decision settings: {name} must be an integer >= 1, got {d!r}")
 
 
 class Controller:
@@ -79,6 +82,7 @@ class Controller:
         try:
             self.atlas = atlas if atlas is not None else load_atlas()
             self._open_index = self.atlas.gait_index(settings.open_loop_gait)
+            self._dense_index = self.atlas.gait_index(settings.dense_gait)
         except AtlasError as exc:
             raise ControllerError(f"controller: {exc}") from None
         self.robot = robot
@@ -266,8 +270,12 @@ class Controller:
             if len(ahead):
                 nearest = ahead[np.argmin(np.hypot(ahead[:, 0], ahead[:, 1]))]
                 steer = math.copysign(1.0, float(nearest[1]))
+        dense = len(near) >= s.dense_posts
         for gi in range(ng):
             for pi in range(npp):
+                if dense and gi != self._dense_index:
+                    score[gi, pi] = -math.inf  # a dense field: the atlas's one-post sum is no guide
+                    continue
                 o = atlas.predict(gi, pi, near)
                 score[gi, pi] = o[0] - s.jam_penalty_bl * o[3] + s.steer_bl_per_rad * steer * o[2]
         cur_gi = atlas.gaits.index(self._gait) if self._gait in atlas.gaits else None
@@ -279,6 +287,12 @@ class Controller:
         best = float(score[gi, pi])
         if best < stay + s.switch_margin_bl:
             return None
+        if dense:
+            if self._gait == s.dense_gait and self._direction == 1:
+                return None
+            pi = int(np.argmax(score[self._dense_index]))
+            return self._request(s.dense_gait, float(atlas.phases[pi]), 1,
+                                 f"dense field: {len(near)} posts in reach", t)
         what = f"{len(near)} post(s) in reach" if len(near) else (
             f"no post in reach, steering {'left' if steer > 0 else 'right'}" if steer else "no post known")
         return self._request(atlas.gaits[gi], float(atlas.phases[pi]), 1,

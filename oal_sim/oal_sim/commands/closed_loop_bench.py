@@ -69,7 +69,12 @@ def run(args: argparse.Namespace) -> int:
     ev = evaluate(st, screening)
     res = judge(st, ev["rows"])
     wall = time.perf_counter() - t0
+    cpu: dict[str, list[float]] = {}
+    for r in ev["rows"]:
+        cpu.setdefault(f"{r['kind']} {r['arena']}", []).append(r["cpu_s"])
+    per_trial = {k: sum(v) / len(v) for k, v in sorted(cpu.items())}
     out = {"settings": {**st.__dict__, "horizons": list(st.horizons)}, "seeds": ev["seeds"],
+           "cpu_s_per_trial": per_trial,
            "screening": screening, **res, "wall_s": wall, "evaluation_cpu_s": ev["cpu_s"],
            "evaluation_wall_s": ev["wall_s"], "trials": len(ev["rows"]), "rows": ev["rows"]}
     if args.json:
@@ -93,6 +98,7 @@ def run(args: argparse.Namespace) -> int:
                                 + (f", ratio {ratio:.2f}" if ratio is not None else ""))
             line.append(f"  targets: {e['targets']}")
             print("\n".join(line))
+    print("CPU s per trial: " + ", ".join(f"{k} {v:.1f}" for k, v in per_trial.items()))
     print(f"{len(ev['rows'])} trials, {len(res['errors'])} failed; evaluation {ev['wall_s']:.0f} s wall, "
           f"{ev['cpu_s']:.0f} s CPU; total {wall:.0f} s")
     return 0
