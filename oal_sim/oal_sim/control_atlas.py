@@ -122,6 +122,7 @@ def git_commit() -> str:
 
 def build_atlas(grid: AtlasGrid, command: str, workers: int = 1) -> Atlas:
     """Every cell of the grid (and the free cycles), mapped over ``workers`` processes."""
+    commit, started = git_commit(), datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
     tasks = [(g, p) for g in grid.gaits for p in grid.phases]
     rows = map_ordered(partial(_row, grid=grid), tasks, workers=workers, label="control atlas")
     ng, npp, nx, ny = len(grid.gaits), len(grid.phases), len(grid.x_bl), len(grid.y_bl)
@@ -140,8 +141,8 @@ def build_atlas(grid: AtlasGrid, command: str, workers: int = 1) -> Atlas:
                  f"{grid.steps_per_cycle} steps per cycle, period {grid.period_s:g} s",
         "grid": f"{ng} gaits x phases {list(grid.phases)} x x_bl {grid.x_bl[0]}..{grid.x_bl[-1]} step 0.1 "
                 f"x y_bl {grid.y_bl[0]}..{grid.y_bl[-1]} step 0.1 (marker frame)",
-        "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-        "git_commit": git_commit(),
+        "date": started,
+        "git_commit": commit,
     }
     return Atlas(tuple(grid.gaits), np.array(grid.phases), np.array(grid.x_bl), np.array(grid.y_bl),
                  cells, free, provenance)
