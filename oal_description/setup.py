@@ -11,7 +11,10 @@ def config_files() -> list[tuple[str, list[str]]]:
     """The project's shared config/ (one level up), installed into share/oal_description/config."""
     root = os.path.join(here, "..", "config")
     out: dict[str, list[str]] = {}
-    for path in glob(os.path.join(root, "**", "*.yaml"), recursive=True):
+    # YAML configuration and JSON data (e.g. the controller's atlas, config/control/atlas.json)
+    paths = [p for ext in ("yaml", "json")
+             for p in glob(os.path.join(root, "**", f"*.{ext}"), recursive=True)]
+    for path in sorted(paths):
         rel_dir = os.path.relpath(os.path.dirname(path), root)
         dest = os.path.normpath(os.path.join("share", package_name, "config", rel_dir))
         out.setdefault(dest, []).append(os.path.relpath(path, os.getcwd()))

@@ -4,7 +4,6 @@ closed loop; a bad post map -> exit 2 with the reason."""
 
 from __future__ import annotations
 
-import math
 import subprocess
 import time
 
@@ -97,9 +96,11 @@ def test_installed_node_falls_back_to_open_loop_on_a_mocap_dropout_and_says_so(t
         # 1. nothing sensed yet: open loop, WARN
         assert spin_until(executor, lambda: says("fallback: open loop", 1), 30.0), proc.stdout
         # 2. a valid midline (the straight body at the arena's start) at 60 Hz: closed loop
-        x0, y0, th = arena.start
+        from oal_sim.world import World
+
+        xy = World(ROBOT, arena).markers()  # the body at the arena's start, straight
+        xyz = np.column_stack([xy, np.zeros(len(xy))])
         s = np.asarray(ROBOT.marker_s_m)
-        xyz = np.column_stack([x0 - s * math.cos(th), y0 - s * math.sin(th), np.zeros_like(s)])
 
         def publish() -> None:
             msg = fill_midline_message(PointCloud2(), make_midline(xyz, np.ones(len(s), bool), 1), PointField)
