@@ -122,8 +122,8 @@ def _tick(c: Controller, t: float, cycle: int, phase: float, gait: str = "head_c
 
 def test_mocap_dropout_falls_back_to_open_loop_and_says_so():
     world = World(ROBOT, _arena([[2.0, 0.5]]))
-    c = Controller(ROBOT, DecisionSettings(open_loop_gait="head_contact_left_ellipse"), world.arena, "lab",
-                   atlas=_atlas())
+    c = Controller(ROBOT, DecisionSettings(open_loop_gait="head_contact_left_ellipse", decisions_per_cycle=2),
+                   world.arena, "lab", atlas=_atlas())
     _tick(c, 0.0, 0, 0.0, gait="travelling_wave")
     c.on_midline(0.0, world.markers(), True)
     c.on_midline(0.1, world.markers(), False)  # the markers are gone from here on
@@ -148,7 +148,7 @@ def test_frontal_head_contact_reverses_the_wave_truth_from_the_simulator():
     world = World(ROBOT, _arena([post.tolist()]))
     truth = world.contacts()
     assert len(truth) and int(truth.link_index[np.argmin(truth.gap)]) == 0 and truth.gap.min() < 1e-3
-    c = Controller(ROBOT, DecisionSettings(), world.arena, "lab", atlas=_atlas())
+    c = Controller(ROBOT, DecisionSettings(decisions_per_cycle=2), world.arena, "lab", atlas=_atlas())
     _tick(c, 0.0, 0, 0.0)
     c.on_midline(0.0, world.markers(), True)
     _tick(c, 8.0, 0, 0.5)
@@ -160,7 +160,7 @@ def test_frontal_head_contact_reverses_the_wave_truth_from_the_simulator():
 
 def test_decisions_come_only_at_decision_points():
     world = World(ROBOT, _arena([[2.0, 0.5]]))
-    c = Controller(ROBOT, DecisionSettings(), world.arena, "lab", atlas=_atlas())
+    c = Controller(ROBOT, DecisionSettings(decisions_per_cycle=2), world.arena, "lab", atlas=_atlas())
     _tick(c, 0.0, 0, 0.1)
     c.on_midline(0.0, world.markers(), True)
     assert c.decide(0.0) is None  # the first state only sets the clock
@@ -171,6 +171,14 @@ def test_decisions_come_only_at_decision_points():
     req = c.decide(6.4)
     assert req is not None and req.gait == "travelling_wave" and abs(req.phase_cycles - 0.5) < 1e-12
     assert c.decide(6.5) is None
+    # once per cycle: the ramp-in reports cycle 0 as well; the clock's wrap at t = 0 is a decision point
+    c1 = Controller(ROBOT, DecisionSettings(), world.arena, "lab", atlas=_atlas())
+    c1.on_midline(-4.0, world.markers(), True)
+    _tick(c1, -4.0, 0, 0.75)
+    assert c1.decide(-4.0) is None
+    c1.on_midline(0.0, world.markers(), True)
+    _tick(c1, 0.0, 0, 0.0)
+    assert c1.decide(0.0) is not None
 
 
 # ------------------------------------------------------------------ the batch closed loop

@@ -97,14 +97,18 @@ class Atlas:
         return out
 
     def predict(self, gi: int, pi: int, posts_bl: np.ndarray) -> np.ndarray:
-        """(4,) one-cycle outcome with several posts: the free cycle plus each post's own change (a sum)."""
+        """(4,) one-cycle outcome with several posts: that of the post that changes the free cycle most.
+
+        Posts are not summed: among sparse posts the body meets one post at a time, and the changes of
+        several posts summed over-predict (measured on the design seeds, docs/closed-loop.md)."""
         p = np.asarray(posts_bl, dtype=float).reshape(-1, 2)
         p = p[self.in_grid(p)]
         base: np.ndarray = self.free[gi, pi].copy()
         if not len(p):
             return base
         cells = self.lookup(gi, pi, p)
-        out: np.ndarray = base + (cells - base).sum(axis=0)
+        k = int(np.argmax(np.abs(cells[:, 0] - base[0])))
+        out: np.ndarray = cells[k].copy()
         out[3] = float(cells[:, 3].max())
         return out
 

@@ -48,8 +48,8 @@ class DecisionSettings:
 
     open_loop_gait: str = "head_contact_left_ellipse"  # the fallback gait (no usable perception)
     stale_s: float = 0.5  # s: perception older than this is a dropout -> open loop
-    decisions_per_cycle: int = 2  # decision points per cycle of the generator's clock
-    switch_margin_bl: float = 0.01  # a switch must promise this much more per cycle than staying
+    decisions_per_cycle: int = 1  # decision points per cycle of the generator's clock
+    switch_margin_bl: float = 0.05  # a switch must promise this much more per cycle than staying
     jam_penalty_bl: float = 0.2  # score lost by a cycle the atlas marks jammed
     steer_bl_per_rad: float = 0.05  # no post in reach: score per rad turned toward the nearest post ahead
     no_progress_bl: float = 0.02  # lab: a cycle advancing less than this (BL) triggers a reversal
@@ -106,7 +106,8 @@ class Controller:
         self._gait_phase = 0.0
         self._direction = 1
         self._running = False
-        self._tick: int | None = None  # the last decision point's half-cycle index of the clock
+        self._tick: int | None = None  # the last decision point's interval index of the clock
+        self._clock_phase: float | None = None
         self._pending = False
         # decision state
         self._frames: list[tuple[int, np.ndarray]] = []  # (tick, marker frame) at decision points (lab)
@@ -151,9 +152,12 @@ class Controller:
         self._direction = int(direction)
         tick = self._cycle * self.settings.decisions_per_cycle + int(math.floor(
             self._phase * self.settings.decisions_per_cycle + 1e-9))
-        if running and tick != self._tick:
+        # a new decision interval, or the clock's phase wrapping (the ramp-in reports cycle 0 too)
+        wrapped = self._clock_phase is not None and self._phase < self._clock_phase - 1e-9
+        if running and (tick != self._tick or wrapped):
             self._pending = self._tick is not None  # the first state seen sets the clock, no decision
             self._tick = tick
+        self._clock_phase = self._phase if running else None
         if not running:
             self._tick, self._pending = None, False
 
