@@ -114,6 +114,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "('' = none)",
     )
     p.add_argument(
+        "--load-model",
+        default="config",
+        metavar="PATH",
+        help="present load reading of the world's torque: 'config' = the AX-12A figures of "
+        "config/servo_load.yaml (offset, noise, dead band), a file of that format, or 'exact' "
+        "(quantised only)",
+    )
+    p.add_argument(
         "--linger",
         type=float,
         default=LINGER_S,
