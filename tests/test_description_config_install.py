@@ -27,7 +27,7 @@ def _share() -> Path:
 
 
 def test_every_installed_config_file_is_the_source_file():
-    files = sorted(p.relative_to(SOURCE) for p in SOURCE.rglob("*.yaml"))
+    files = sorted(p.relative_to(SOURCE) for ext in ("*.yaml", "*.json") for p in SOURCE.rglob(ext))
     assert files, "no config files"
     for rel in files:
         installed = _share() / rel

@@ -85,7 +85,9 @@ def source_config_of(installed: Path) -> Path | None:
 
 
 def _yaml_files(root: Path) -> set[str]:
-    return {p.relative_to(root).as_posix() for p in root.rglob("*.yaml") if p.is_file()}
+    """The files setup.py installs from config/ (YAML configuration and JSON data)."""
+    return {p.relative_to(root).as_posix() for ext in ("*.yaml", "*.json") for p in root.rglob(ext)
+            if p.is_file()}
 
 
 def stale_copy(installed: Path) -> str | None:
