@@ -135,7 +135,7 @@ def run_closed_loop(world: World, controller: Controller, cfg: ClosedLoopConfig)
     fallback = 0
     counts: dict[str, int] = {}
     per_cycle = controller.settings.decisions_per_cycle
-    tick = None
+    tick, clock = None, 0.0
     for k in range(n):
         ta, tb = float(times[k]), float(times[k + 1])
         sa, sm, sb = sched.sample(ta), sched.sample(0.5 * (ta + tb)), sched.sample(tb)
@@ -152,7 +152,8 @@ def run_closed_loop(world: World, controller: Controller, cfg: ClosedLoopConfig)
         # what the controller senses at tb (lab: the marker fit is the cost, so a midline every
         # midline_every steps and at each decision point of the clock)
         new_tick = sb.cycle * per_cycle + int(math.floor(sb.phase * per_cycle + 1e-9))
-        at_tick, tick = new_tick != tick, new_tick
+        at_tick = new_tick != tick or sb.phase < clock - 1e-9  # as the controller counts (a wrap too)
+        tick, clock = new_tick, sb.phase
         if controller.mode == "lab" and (at_tick or k % cfg.midline_every == 0):
             xy = markers[k + 1] + (rng.normal(0.0, cfg.mocap_noise_m, markers[k + 1].shape)
                                    if cfg.mocap_noise_m > 0 else 0.0)
