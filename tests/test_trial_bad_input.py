@@ -61,7 +61,8 @@ def test_a_refused_parameter_set_leaves_the_generator_as_it_was(tmp_path):
 
     pfile = tmp_path / "gait.yaml"
     pfile.write_text(yaml.safe_dump({"gait_generator": {"ros__parameters": {
-        "gait": "sparse_ellipse", "period_s": 0.6, "ramp_s": 0.2, "rate_hz": 50.0}}}))
+        "gait": "sparse_ellipse", "period_s": 0.6, "ramp_s": 0.2, "rate_hz": 50.0,
+        "allow_below_min_period": True}}}))  # plumbing at a short period, not the gait's physics
     cmd = [str(installed_executable("oal_gait", "gait_generator")), "--ros-args", "--params-file", str(pfile)]
     with running(cmd, env=workspace_env()):
         context = rclpy.Context()

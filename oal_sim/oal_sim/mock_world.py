@@ -28,7 +28,7 @@ import time
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO
+from typing import IO, TYPE_CHECKING
 
 import numpy as np
 
@@ -38,6 +38,9 @@ from oal_description.robot import Robot
 from oal_driver.protocol.units import ticks_to_rad
 from oal_sim.lcp import ContactSolveError
 from oal_sim.world import StepResult, World, WorldError
+
+if TYPE_CHECKING:
+    from oal_sim.mujoco_world import MujocoStepper
 
 
 class MockWorldError(RuntimeError):
@@ -51,7 +54,7 @@ class ServoReading:
 
     t: float
     present_ticks: dict[int, int]
-    compliance: dict[int, Compliance] | None = None
+    compliance: dict[int, tuple[int, ...]] | None = None  # register values in COMPLIANCE_NAMES order
 
 
 def parse_state_datagram(data: bytes) -> ServoReading:
@@ -61,11 +64,10 @@ def parse_state_datagram(data: bytes) -> ServoReading:
         t = float(msg["t"])
         present = {int(k): int(v) for k, v in msg["present_position"].items()}
         compliance = None
-        if all(n in msg for n in COMPLIANCE_NAMES):
-            compliance = {int(k): Compliance.from_mapping({n: int(msg[n][k]) for n in COMPLIANCE_NAMES},
-                                                          f"servo {k}")
+        if all(n in msg for n in COMPLIANCE_NAMES):  # checked when they change (MockWorld)
+            compliance = {int(k): tuple(int(msg[n][k]) for n in COMPLIANCE_NAMES)
                           for k in msg["present_position"]}
-    except (ValueError, KeyError, TypeError, AttributeError, ComplianceError) as exc:
+    except (ValueError, KeyError, TypeError, AttributeError) as exc:
         raise MockWorldError(f"malformed mock-bus state datagram: {exc}") from None
     if not math.isfinite(t):
         raise MockWorldError("mock-bus state datagram has a non-finite time")
@@ -234,7 +236,7 @@ class MarkerPlayback(LatestMarkers):
 class MockWorld:
     """Steps the world from servo readings and keeps the marker source current."""
 
-    def __init__(self, robot: Robot, world: World, markers: LatestMarkers,
+    def __init__(self, robot: Robot, world: World | MujocoStepper, markers: LatestMarkers,
                  truth_csv: IO[str] | None = None, max_step_s: float = 0.05, hold_start_shape: bool = False,
                  loads: ServoLoadSender | None = None, piece_m: float = 0.002) -> None:
         self.robot = robot
@@ -258,8 +260,8 @@ class MockWorld:
                                                              world.state.r.copy())
         self._csv = csv.writer(truth_csv) if truth_csv is not None else None
         # the servos' compliance registers as first seen (the World's law stands for them) and now
-        self._compliance0: tuple[Compliance, ...] | None = None
-        self._compliance: tuple[Compliance, ...] | None = None
+        self._compliance0: tuple[tuple[int, ...], ...] | None = None
+        self._compliance: tuple[tuple[int, ...], ...] | None = None
         self.compliance_changes = 0
         if self._csv is not None:
             n_markers = len(robot.marker_s_m)
@@ -341,9 +343,19 @@ class MockWorld:
             return
         if now == self._compliance:
             return
+        try:
+            regs = [Compliance.from_mapping(dict(zip(COMPLIANCE_NAMES, v, strict=True)),
+                                            f"servo {j.servo_id}")
+                    for v, j in zip(now, self.robot.yaw_joints, strict=True)]
+        except ComplianceError as exc:
+            raise MockWorldError(f"mock-bus compliance registers: {exc}") from None
+        if not isinstance(self.world, World):  # MuJoCo builds its servos once, from robot.yaml
+            raise MockWorldError("the servos' compliance registers changed at run time: the mujoco "
+                                 "engine keeps robot.yaml's servo law; run-time compliance needs the "
+                                 "quasistatic engine")
         self._compliance = now
         self.compliance_changes += 1
-        self.world.set_servo(list(now))
+        self.world.set_servo(regs)
 
     def _advance(self, t0: float, r0: np.ndarray, r: np.ndarray, dt: float,
                  n: int) -> tuple[StepResult, list[tuple[float, np.ndarray, np.ndarray]]]:
@@ -377,9 +389,12 @@ class MockWorld:
         return np.concatenate(times), np.concatenate(marks)
 
     def run(self, listener: ServoStateListener, stop: threading.Event, idle_timeout_s: float = 0.5) -> None:
-        """Follow the servo stream until stop is set."""
+        """Follow the servo stream until stop is set (checked between readings: a world far behind
+        the stream, e.g. MuJoCo's on a loaded machine, still stops at once)."""
         while not stop.is_set():
             for reading in self.catch_up(listener.receive_all(idle_timeout_s)):
+                if stop.is_set():
+                    break
                 self.apply(reading)
 
     def catch_up(self, queued: list[ServoReading]) -> list[ServoReading]:

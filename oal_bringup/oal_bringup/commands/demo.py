@@ -21,7 +21,13 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "--arena", default="sparse_posts", help="arena name from config/arenas (default: %(default)s)"
     )
     p.add_argument("--cycles", type=int, default=3, help="gait cycles (default: %(default)s)")
-    p.add_argument("--period", type=float, default=4.0, help="gait period, s (default: %(default)s)")
+    p.add_argument("--period", type=float, default=None,
+                   help="gait period, s (default: the gait's valid period, its measured min_period_s, "
+                        "at least 4 s; `oal gaits show NAME`)")
+    p.add_argument("--allow-below-min-period", action="store_true",
+                   help="let the gait generator run a period below the gait's min_period_s (warned)")
+    p.add_argument("--engine", default="quasistatic",
+                   help="the mock world's physics: quasistatic (default) or mujoco (docs/mujoco.md)")
     p.add_argument("--ramp", type=float, default=None,
                    help="ramp in/out, s (default: 1, with --controller half a period)")
     p.add_argument("--seed", type=int, default=None, help="seed of a random arena (default: the file's)")
@@ -41,6 +47,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 def run(args: argparse.Namespace) -> int:
     import json
     import sys
+    from dataclasses import replace
     from pathlib import Path
 
     from oal_bringup.demo import DemoConfig, DemoError, run_demo
@@ -51,14 +58,22 @@ def run(args: argparse.Namespace) -> int:
         arena=args.arena,
         cycles=args.cycles,
         period_s=args.period,
-        ramp_s=args.ramp if args.ramp is not None else (0.5 * args.period if args.controller else 1.0),
+        ramp_s=args.ramp if args.ramp is not None else 1.0,
         seed=args.seed,
         ground=args.ground,
         out_dir=Path(args.out),
         run_name=args.name,
+        engine=args.engine,
+        allow_below_min_period=args.allow_below_min_period,
         controller=args.controller,
         atlas=Path(args.atlas) if args.atlas else None,
     )
+    if args.controller and args.ramp is None:  # the batch closed loop's ramp: half the (valid) period
+        try:
+            cfg = replace(cfg, ramp_s=0.5 * cfg.period()[0])
+        except DemoError as exc:
+            print(f"oal demo: failed: {exc}", file=sys.stderr)
+            return 1
     log = (
         (lambda text: print(text, file=sys.stderr, flush=True))
         if args.json
@@ -69,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
     except (DemoError, SupervisorError) as exc:
         print(f"oal demo: failed: {exc}", file=sys.stderr)
         return 1
-    bag = res.report.get("bags", [{}])[0] if res.report else {}
+    bag = (res.report.get("bags") or [{}])[0] if res.report else {}  # none analysed: the report says why
     summary: dict[str, Any] = {
         "run_dir": str(res.run_dir),
         "bag": str(res.bag_dir),

@@ -52,10 +52,16 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "preset:NAME = the AX-12A compliance registers of a preset in config/compliance.yaml "
         "(e.g. preset:compliant with travelling_wave: the 'mechanical intelligence' baseline)",
     )
-    p.add_argument("--compliance", type=float, default=None, help="contact compliance in m/N (default 1e-5)")
+    p.add_argument("--compliance", type=float, default=None,
+                   help="contact compliance in m/N (default 1e-5; quasistatic engine)")
+    p.add_argument("--engine", default="quasistatic",
+                   help="quasistatic (no inertia, oal_sim.world; default) or mujoco (the dynamic engine, "
+                        "oal_sim.mujoco_world: mass, inertia, AX-12A servos; docs/mujoco.md)")
     p.add_argument("--seed", type=int, help="random arena seed (default: the file's)")
     p.add_argument("--cycles", type=int, default=3, help="gait cycles after the ramp (default 3)")
-    p.add_argument("--period", type=float, default=4.0, help="gait period in s (default 4)")
+    p.add_argument("--period", type=float, default=None,
+                   help="gait period in s (default: the gait's valid period, its measured min_period_s, at "
+                        "least 4 s; `oal gaits show NAME`)")
     p.add_argument(
         "--ramp",
         type=float,
@@ -114,11 +120,17 @@ def run(args: argparse.Namespace) -> int:
     from oal_gait.gaits.library import GaitLibraryError, check_gait_for_robot, find_gait
     from oal_gait.mechanics.rft import CoulombFriction, ground_from_name
     from oal_sim.closed_loop import ClosedLoopError, closed_loop_trial
+    from oal_sim.engines import EngineError, check_engine_args
     from oal_sim.plots import animate_trial, plot_timeseries, plot_trial
     from oal_sim.post_at import PostAtError, contact_phase, parse_post_at, post_at_arena
     from oal_sim.world import DEFAULT_COMPLIANCE_M_PER_N, ShapeDrive, World, WorldError, simulate_gait
 
-    for name in ("period", "amplitude_scale", "mocap_hz"):
+    try:
+        check_engine_args(args.engine, ground=args.ground, servo=args.servo, compliance=args.compliance,
+                          drag_ratio=args.drag_ratio)
+    except EngineError as exc:
+        raise SystemExit(f"oal sim: {exc}") from None
+    for name in ("amplitude_scale", "mocap_hz"):
         _positive("--" + name.replace("_", "-"), getattr(args, name))
     for name in ("drag_ratio", "post_radius"):
         if getattr(args, name) is not None:
@@ -138,6 +150,9 @@ def run(args: argparse.Namespace) -> int:
         if args.ramp is not None:
             raise SystemExit("oal sim: --controller ramps in over half a period (or starts in shape with "
                              "--post-at): no --ramp")
+        if args.engine != "quasistatic":
+            raise SystemExit("oal sim: --controller runs on the quasistatic engine only (not --engine "
+                             f"{args.engine})")
         if args.servo != "ax12a" or args.amplitude_scale != 1.0 or args.ground != "coulomb":
             raise SystemExit("oal sim: --controller runs the ax12a servos on coulomb ground at amplitude 1")
     elif args.gait is None:
@@ -165,6 +180,16 @@ def run(args: argparse.Namespace) -> int:
             arena = load_arena(args.arena, robot, seed=args.seed)
     except (GaitLibraryError, ArenaConfigError, PostAtError) as exc:
         raise SystemExit(f"oal sim: {exc}") from None
+    from oal_gait.gaits.min_period import default_period
+
+    if args.period is None:
+        args.period, period_source = default_period(gait)
+    else:
+        _positive("--period", args.period)
+        period_source = f"period {args.period:g} s (given)"
+        mp = gait.min_period_s
+        if mp is not None and args.period < mp - 1e-9:
+            period_source += f"; below the gait's min_period_s {mp:g} s, where quasi-static motion holds"
     ramp = (0.0 if args.post_at else 0.5 * args.period) if args.ramp is None else args.ramp
     if ramp < 0:
         raise SystemExit(f"oal sim: --ramp must be >= 0, got {ramp}")
@@ -181,39 +206,52 @@ def run(args: argparse.Namespace) -> int:
     compliance = DEFAULT_COMPLIANCE_M_PER_N if args.compliance is None else args.compliance
     try:
         r0 = drive.angles(np.array((-ramp if ramp > 0 else 0.0) + phase * args.period))
-        world = World(robot, arena, ground, r0=r0, servo=args.servo, compliance_m_per_n=compliance)
-        t0 = time.perf_counter()
         closed: dict[str, object] = {}
-        if args.controller is not None:
-            if args.start_phase is not None:
-                phase = args.start_phase
-            run_cl = closed_loop_trial(robot, world, args.controller, args.gait, args.period, args.cycles,
-                                       args.steps_per_cycle, phase, ramp=args.post_at is None,
-                                       post_map=args.post_map, atlas=args.atlas,
-                                       mocap_noise_m=args.mocap_noise)
-            rec = run_cl.record
-            closed = {k: v for k, v in run_cl.summary(robot.body_length_m).items()
-                      if k in ("decisions", "switches", "decision_ms_max", "decision_ms_mean",
-                               "fallback_steps")}
-            closed["controller"] = args.controller
+        if args.engine == "mujoco":
+            from oal_sim.mujoco_world import MujocoWorld, simulate_gait_mujoco
+
+            mjw = MujocoWorld(robot, arena, r0=r0)
+            (out / "model.xml").write_text(mjw.xml)  # the calibrated MJCF, for MuJoCo's own tools
+            lengths = mjw.chain.link_lengths
+            t0 = time.perf_counter()
+            rec = simulate_gait_mujoco(mjw, drive, args.cycles, args.steps_per_cycle, args.mocap_hz,
+                                       start_phase=phase)
         else:
-            rec = simulate_gait(world, drive, args.cycles, args.steps_per_cycle, args.mocap_hz,
-                                start_phase=phase)
+            world = World(robot, arena, ground, r0=r0, servo=args.servo, compliance_m_per_n=compliance)
+            lengths = world.chain.link_lengths
+            t0 = time.perf_counter()
+            if args.controller is not None:
+                if args.start_phase is not None:
+                    phase = args.start_phase
+                run_cl = closed_loop_trial(robot, world, args.controller, args.gait, args.period, args.cycles,
+                                           args.steps_per_cycle, phase, ramp=args.post_at is None,
+                                           post_map=args.post_map, atlas=args.atlas,
+                                           mocap_noise_m=args.mocap_noise)
+                rec = run_cl.record
+                closed = {k: v for k, v in run_cl.summary(robot.body_length_m).items()
+                          if k in ("decisions", "switches", "decision_ms_max", "decision_ms_mean",
+                                   "fallback_steps")}
+                closed["controller"] = args.controller
+            else:
+                rec = simulate_gait(world, drive, args.cycles, args.steps_per_cycle, args.mocap_hz,
+                                    start_phase=phase)
         wall = time.perf_counter() - t0
     except (WorldError, ClosedLoopError) as exc:
         raise SystemExit(f"oal sim: {exc}") from None
     bl = robot.body_length_m
     summary = {
         "gait": gait.name,
+        "engine": args.engine,
         "arena": arena.name,
         "seed": arena.seed,
         "ground": args.ground,
         "mu_t": float(ground.coefficients[0]),
         "mu_n": float(ground.coefficients[1]),
         "servo": args.servo,
-        "contact_compliance_m_per_n": compliance,
+        "contact_compliance_m_per_n": compliance if args.engine == "quasistatic" else None,
         "post_at": args.post_at,
         "start_phase": phase,
+        "period_source": period_source,
         "mass_kg": robot.mass_kg,
         "amplitude_scale": args.amplitude_scale,
         "body_length_m": bl,
@@ -280,9 +318,9 @@ def run(args: argparse.Namespace) -> int:
         for k, tm in enumerate(rec.marker_t):
             for i, (x, y) in enumerate(rec.markers[k]):
                 w.writerow([f"{tm:.6f}", i, f"{x:.6f}", f"{y:.6f}"])
-    title = f"{gait.name} in {arena.name}" if args.controller is None else (
-        f"closed loop ({args.controller}) in {arena.name}")
-    lengths = world.chain.link_lengths
+    title = (f"{gait.name} in {arena.name}" if args.controller is None
+             else f"closed loop ({args.controller}) in {arena.name}")
+    title += " (MuJoCo)" if args.engine == "mujoco" else ""
     plot_trial(rec, arena, lengths, robot.width_m, out / "trial.png", title)
     plot_timeseries(rec, bl, out / "timeseries.png", title)
     if not args.no_animation:
@@ -300,6 +338,7 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(summary, indent=2))
     else:
         d = summary["displacement_per_cycle_bl"]
+        print(period_source)
         print(
             f"{title}: {args.cycles} cycles, displacement per cycle (BL) "
             + ", ".join(f"{v:+.3f}" for v in d)
@@ -311,6 +350,7 @@ def run(args: argparse.Namespace) -> int:
         )
         print(
             f"wrote {out}/ (body.csv, links.csv, contacts.csv, markers.csv, arena.yaml, summary.json, "
-            f"trial.png, timeseries.png{'' if args.no_animation else ', trial.gif'})"
+            + ("model.xml, " if args.engine == "mujoco" else "")
+            + f"trial.png, timeseries.png{'' if args.no_animation else ', trial.gif'})"
         )
     return 0
