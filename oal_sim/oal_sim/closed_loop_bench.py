@@ -66,8 +66,11 @@ class BenchSettings:
     top: int = 0  # open-loop gaits per arena type kept for the test seeds (best on design seeds); 0 = all
     on: str = "test"  # "test" or "design": the seeds the evaluation runs on (design: tuning only)
     resamples: int = RESAMPLES
+    arenas: tuple[str, ...] = ARENAS
 
     def __post_init__(self) -> None:
+        if not self.arenas or any(a not in ARENAS for a in self.arenas):
+            raise BenchError(f"arenas {self.arenas} must be among {', '.join(ARENAS)}")
         if self.seeds < 1 or self.design_seeds < 1:
             raise BenchError(f"need seeds >= 1 and design_seeds >= 1, got {self.seeds}, {self.design_seeds}")
         if not self.horizons or any(h < 1 or h > self.cycles for h in self.horizons):
@@ -176,7 +179,7 @@ def _d(s: Summary | None) -> dict[str, object] | None:
 def evaluate(settings: BenchSettings, screening: dict[str, Any]) -> dict[str, Any]:
     seeds = settings.arena_seeds()
     tasks: list[Task] = []
-    for a in ARENAS:
+    for a in settings.arenas:
         start = screening["table"][a].get(CONTROLLER_START_GAIT, {"best_phase": 0.0})["best_phase"]
         for g in _open_set(screening, a, settings.top):
             phase = screening["table"][a][g]["best_phase"]
@@ -200,7 +203,7 @@ def judge(settings: BenchSettings, rows: Sequence[dict[str, Any]]) -> dict[str, 
     good = [r for r in rows if "error" not in r]
     failed_seeds = {(r["arena"], r["arena_seed"]) for r in errors}
     salt = 0
-    for a in ARENAS:
+    for a in sorted({r["arena"] for r in rows}, key=ARENAS.index):
         by: dict[str, dict[int, dict[str, Any]]] = {}
         for r in good:
             if r["arena"] == a and (a, r["arena_seed"]) not in failed_seeds:
@@ -274,11 +277,12 @@ def plot_bench(result: dict[str, Any], out: Path) -> None:
     import matplotlib.pyplot as plt
 
     by = result["by_arena"]
+    arenas = [a for a in ARENAS if a in by]
     horizons = list(next(iter(by.values())).keys())
-    fig, axes = plt.subplots(len(horizons), len(ARENAS), figsize=(5 * len(ARENAS), 4 * len(horizons)),
+    fig, axes = plt.subplots(len(horizons), len(arenas), figsize=(5 * len(arenas), 4 * len(horizons)),
                              squeeze=False)
     for i, h in enumerate(horizons):
-        for j, a in enumerate(ARENAS):
+        for j, a in enumerate(arenas):
             ax = axes[i][j]
             cfgs = by[a][h]["configs"]
             names = sorted(cfgs, key=lambda n: (not n.startswith("closed_loop_"), n))

@@ -23,6 +23,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                         "plus the travelling wave (default 0: all)")
     p.add_argument("--on", choices=("test", "design"), default="test",
                    help="evaluate on the test seeds (default) or on the design seeds (tuning only)")
+    p.add_argument("--arenas", default=",".join(("sparse_posts", "dense_posts", "beyond_reach_posts")),
+                   help="arena types, comma separated (default all three)")
     p.add_argument("--screening", default=None, help="reuse the screening of an earlier --json output")
     p.add_argument("--screen-only", action="store_true",
                    help="only the design-seed screening (write it with --json, reuse it with --screening)")
@@ -43,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
         horizons = tuple(int(h) for h in args.horizons.split(","))
         st = BenchSettings(seeds=args.seeds, design_seeds=args.design_seeds, cycles=args.cycles,
                            horizons=horizons, period_s=args.period, steps_per_cycle=args.steps_per_cycle,
-                           jobs=args.jobs, top=args.top, on=args.on)
+                           jobs=args.jobs, top=args.top, on=args.on, arenas=tuple(args.arenas.split(",")))
     except (ValueError, BenchError) as exc:
         raise SystemExit(f"oal closed-loop-bench: {exc}") from None
     t0 = time.perf_counter()
