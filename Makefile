@@ -10,6 +10,9 @@ STAMPS := .stamps
 PKGS   := oal_description oal_gait oal_driver oal_tracking oal_control oal_sim oal_bringup
 PKG_SRC := $(shell find $(PKGS) config -type f \( -name '*.py' -o -name '*.xml' -o -name '*.cfg' -o -name '*.yaml' -o -name '*.urdf' \) -not -path '*/__pycache__/*' 2>/dev/null)
 export PATH := $(BIN):$(PATH)
+# the suite runs on 2 worker processes (pytest-xdist), each test file on one worker so a file's
+# module fixtures (a demo run, a study) run once; each worker claims its own ROS domain (tests/conftest.py)
+PYTEST_WORKERS ?= 2
 PYTEST_ARGS ?=
 DEMO_ARGS ?=
 
@@ -46,7 +49,7 @@ $(STAMPS)/ws: $(STAMPS)/venv $(PKG_SRC) Makefile
 test: $(STAMPS)/ws
 	$(BIN)/ruff check .
 	$(BIN)/mypy
-	$(BIN)/python -m pytest tests $(PYTEST_ARGS)
+	$(BIN)/python -m pytest tests -n $(PYTEST_WORKERS) --dist loadfile $(PYTEST_ARGS)
 
 demo: $(STAMPS)/ws
 	$(BIN)/oal demo $(DEMO_ARGS)
