@@ -10,6 +10,9 @@ STAMPS := .stamps
 PKGS   := oal_description oal_gait oal_driver oal_tracking oal_control oal_sim oal_bringup
 PKG_SRC := $(shell find $(PKGS) config -type f \( -name '*.py' -o -name '*.xml' -o -name '*.cfg' -o -name '*.yaml' -o -name '*.urdf' \) -not -path '*/__pycache__/*' 2>/dev/null)
 export PATH := $(BIN):$(PATH)
+# the suite runs on 2 worker processes (pytest-xdist), each test file on one worker so a file's
+# module fixtures (a demo run, a study) run once; each worker claims its own ROS domain (tests/conftest.py)
+PYTEST_WORKERS ?= 2
 PYTEST_ARGS ?=
 DEMO_ARGS ?=
 
@@ -31,9 +34,13 @@ ws: $(STAMPS)/ws
 
 # colcon builds the ament_python packages into ros2_ws/install; their console
 # scripts land in install/<pkg>/lib/<pkg>/, which is what `ros2 run` executes.
-$(STAMPS)/ws: $(STAMPS)/venv $(PKG_SRC)
+# --symlink-install: the installed nodes run the source tree's code and read its config/ (robot.yaml,
+# gaits, arenas, params are symlinks into config/), so the venv tools and the nodes share one robot
+# description; a tree built before as plain copies is switched over (colcon undoes the copy install).
+# The Makefile is a prerequisite so that a changed build recipe rebuilds.
+$(STAMPS)/ws: $(STAMPS)/venv $(PKG_SRC) Makefile
 	@mkdir -p ros2_ws/log
-	cd ros2_ws && flock ../$(STAMPS)/ws.lock $(BIN)/colcon --log-base log build --base-paths src > log/colcon-build.txt 2>&1 \
+	cd ros2_ws && flock ../$(STAMPS)/ws.lock $(BIN)/colcon --log-base log build --symlink-install --base-paths src > log/colcon-build.txt 2>&1 \
 	  || { tail -n 40 log/colcon-build.txt; exit 1; }
 	@tail -n 1 ros2_ws/log/colcon-build.txt
 	@test -x ros2_ws/install/oal_bringup/lib/oal_bringup/oal
@@ -42,7 +49,7 @@ $(STAMPS)/ws: $(STAMPS)/venv $(PKG_SRC)
 test: $(STAMPS)/ws
 	$(BIN)/ruff check .
 	$(BIN)/mypy
-	$(BIN)/python -m pytest tests $(PYTEST_ARGS)
+	$(BIN)/python -m pytest tests -n $(PYTEST_WORKERS) --dist loadfile $(PYTEST_ARGS)
 
 demo: $(STAMPS)/ws
 	$(BIN)/oal demo $(DEMO_ARGS)

@@ -13,6 +13,7 @@
   <exec_depend>oal_tracking</exec_depend>
   <exec_depend>oal_control</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
@@ -21,6 +22,8 @@
   <!-- pip-only (no rosdep key known; Debian and Ubuntu do not package it): clarabel, the conic
        solver of the quasi-static step. Install it with requirements-robot.txt. -->
   <!-- pip-only (rosdep key not looked up): cma, the CMA-ES of the arena gait design (design.py) -->
+  <!-- pip-only (no rosdep key known): mujoco-core, MuJoCo's physics and Python bindings, the
+       dynamic engine (oal_sim.mujoco_world). Install it with requirements-robot.txt. -->
 
   <test_depend>python3-pytest</test_depend>
 

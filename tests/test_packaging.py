@@ -39,6 +39,8 @@ KEYS = {
             "diagnostic_msgs",
             "std_srvs",
             "std_msgs",
+            "visualization_msgs",
+            "tf2_msgs",
         )
     },
 }
@@ -54,6 +56,7 @@ PIP_ONLY = {
     "natnetsdk": "natnetsdk",
     "clarabel": "clarabel",
     "cvxpy": "cvxpy",
+    "mujoco": "mujoco-core",
     # issue 21: rosdep keys not looked up (rosdistro is not reachable here): pip, as requirements.txt
     "distributed": "distributed",
     "tqdm": "tqdm",

@@ -15,6 +15,7 @@
   <arg name="arena" default="sparse_posts" description="arena name (config/arenas) or file"/>
   <arg name="seed" default="" description="seed of a random arena ('' = the file's)"/>
   <arg name="ground" default="coulomb" description="ground model: coulomb | viscous"/>
+  <arg name="engine" default="quasistatic" description="mock world's physics: quasistatic | mujoco (dynamics, docs/mujoco.md)"/>
   <arg name="tty" default="/tmp/oal_mockbus" description="path of the mock bus's pty link (the driver's port)"/>
   <arg name="state_port" default="47011" description="loopback UDP port of the servo state, mock bus to mock world"/>
   <arg name="load_port" default="47012"
@@ -27,6 +28,10 @@
   <arg name="record" default="true" description="run a trial_recorder for the whole session (true|false)"/>
   <arg name="output_dir" default="$(env HOME)/oal_bags" description="directory the recorder creates its bag in"/>
   <arg name="trial_name" default="" description="bag directory name ('' = UTC date and time)"/>
+  <arg name="controller" default="none" description="closed-loop controller: none | lab | proprioceptive"/>
+  <arg name="post_map" default="$(var arena)" description="the controller's post map (lab mode): an arena file of the posts (default: the simulated arena)"/>
+  <arg name="post_map_seed" default="-1" description="seed of a random post map file (-1 = the file's; give the same as seed)"/>
+  <arg name="atlas" default="" description="the controller's atlas file ('' = config/control/atlas.json)"/>
 
   <!-- args: "option=$(var x)" keeps an empty value one argument under ros2 launch too (it splits
        the text around a substitution by itself, so quotes around one do not work there) -->
@@ -34,7 +39,7 @@
     <node pkg="oal_driver" exec="mockbus" name="mockbus" on_exit="shutdown" output="log"
           args="--ids 1-11 --link $(var tty) --state-udp $(var state_port) --load-udp=$(var load_port)"/>
     <node pkg="oal_sim" exec="mock_world" name="mock_world" on_exit="shutdown" output="log"
-          args="--state-udp $(var state_port) --arena $(var arena) --seed=$(var seed) --ground $(var ground)
+          args="--state-udp $(var state_port) --arena $(var arena) --seed=$(var seed) --ground $(var ground) --engine $(var engine)
                 --command-port $(var natnet_port) --version $(var natnet_version) --rate $(var mocap_rate_hz)
                 --truth-csv=$(var truth_csv) --arena-json=$(var arena_json) --bus-load-udp=$(var load_port)"/>
   </group>
@@ -58,5 +63,9 @@
     <arg name="output_dir" value="$(var output_dir)"/>
     <arg name="trial_name" value="$(var trial_name)"/>
     <arg name="arena" value="$(var arena)"/>
+    <arg name="controller" value="$(var controller)"/>
+    <arg name="post_map" value="$(var post_map)"/>
+    <arg name="post_map_seed" value="$(var post_map_seed)"/>
+    <arg name="atlas" value="$(var atlas)"/>
   </include>
 </launch>

@@ -36,12 +36,17 @@ from oal_description.arena import ArenaConfigError, load_arena
 from oal_description.robot import load_robot
 from oal_driver.mock.options import NO_PORT
 from oal_gait.gaits.library import GaitLibraryError, find_gait
+from oal_gait.gaits.min_period import default_period
+from oal_sim.engines import EngineError, check_engine
+from oal_sim.engines import run_trial as run_engine_trial
 from oal_sim.world import ShapeDrive, World, simulate_gait
 from oal_tracking.natnet.sim import free_udp_port
 from oal_tracking.trials.analysis import analyze
 from oal_tracking.trials.plots import write_report
 from oal_tracking.trials.runner import TrialPlan, run_trial
 from oal_tracking.trials.runner_node import RosStack
+
+CONTROLLER_MODES = ("lab", "proprioceptive")
 
 
 class DemoError(RuntimeError):
@@ -55,7 +60,9 @@ class DemoConfig:
     gait: str = "head_contact_left_ellipse"
     arena: str = "sparse_posts"
     cycles: int = 3
-    period_s: float = 4.0
+    #: None: the gait's valid period (oal_gait.gaits.min_period.default_period: its measured
+    #: min_period_s, at least 4 s), at which the quasi-static prediction holds in dynamics
+    period_s: float | None = None
     ramp_s: float = 1.0
     seed: int | None = None
     ground: str = "coulomb"
@@ -65,16 +72,43 @@ class DemoConfig:
     out_dir: Path = Path("out/demo")
     run_name: str | None = None
     analyze: bool = True
+    repeats: int = 1  # trials in a row, each from the arena's start pose (the mock world's reset)
+    engine: str = "quasistatic"  # the mock world's physics: quasistatic | mujoco
+    allow_below_min_period: bool = False  # the gait generator's override (a period below min_period_s)
+
+    def period(self) -> tuple[float, str]:
+        """The gait period (s) and where it comes from."""
+        if self.period_s is not None:
+            return self.period_s, f"period {self.period_s:g} s (given)"
+        try:
+            return default_period(find_gait(self.gait))
+        except (GaitLibraryError, KeyError) as exc:
+            raise DemoError(f"--gait: {exc}") from None
+    # closed loop: the controller node (lab | proprioceptive) switches the gait at run time; the gait
+    # above is its start gait (ramp: half a period, as the batch closed loop `oal sim --controller`)
+    controller: str | None = None
+    atlas: Path | None = None  # the controller's atlas (None: config/control/atlas.json)
 
     def check(self) -> None:
         if isinstance(self.cycles, bool) or not isinstance(self.cycles, int) or self.cycles < 1:
             raise DemoError(f"cycles must be an integer >= 1, got {self.cycles!r}")
-        for name in ("period_s", "gait_rate_hz", "mocap_rate_hz"):
+        if isinstance(self.repeats, bool) or not isinstance(self.repeats, int) or self.repeats < 1:
+            raise DemoError(f"repeats must be an integer >= 1, got {self.repeats!r}")
+        try:
+            check_engine(self.engine)
+        except EngineError as exc:
+            raise DemoError(str(exc)) from None
+        for name in ("gait_rate_hz", "mocap_rate_hz"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise DemoError(f"{name} must be a finite number > 0, got {value}")
+        period = self.period()[0]
+        if not (math.isfinite(period) and period > 0):
+            raise DemoError(f"period_s must be a finite number > 0, got {period}")
         if not (math.isfinite(self.ramp_s) and self.ramp_s >= 0):
             raise DemoError(f"ramp_s must be >= 0, got {self.ramp_s}")
+        if self.controller is not None and self.controller not in CONTROLLER_MODES:
+            raise DemoError(f"controller must be one of {CONTROLLER_MODES}, got {self.controller!r}")
 
     def check_names(self) -> None:
         """The gait and the arena exist (one line naming what is allowed), before anything is made."""
@@ -99,6 +133,8 @@ class DemoResult:
     wall_time_s: float = 0.0
     exit_codes: dict[str, int | None] = field(default_factory=dict)
     free_ground: dict[str, Any] = field(default_factory=dict)
+    bags: list[Path] = field(default_factory=list)  # every trial's bag, in order (bag_dir: the first)
+    batch_closed_loop: dict[str, Any] = field(default_factory=dict)
 
 
 def _readiness(tty: Path) -> dict[str, launcher.Readiness]:
@@ -109,6 +145,7 @@ def _readiness(tty: Path) -> dict[str, launcher.Readiness]:
         "ax12_driver": launcher.Readiness(pattern="torque on, running", timeout_s=40.0),
         "mocap_bridge": launcher.Readiness(pattern="NatNet"),
         "gait_generator": launcher.Readiness(pattern="gait '"),
+        "controller": launcher.Readiness(pattern="deciding at"),
     }
 
 
@@ -118,15 +155,20 @@ def _sim_nodes(cfg: DemoConfig, env: dict[str, str], run_dir: Path, tty: Path, s
     is written into the run directory, as a lab experiment's is in config/params)."""
     params = run_dir / "experiment.yaml"
     params.write_text(yaml.safe_dump({"gait_generator": {"ros__parameters": {
-        "gait": cfg.gait, "period_s": cfg.period_s, "cycles": cfg.cycles, "ramp_s": cfg.ramp_s,
-        "rate_hz": cfg.gait_rate_hz, "start_on_launch": False}}}, sort_keys=False))
+        "gait": cfg.gait, "period_s": cfg.period()[0], "cycles": cfg.cycles, "ramp_s": cfg.ramp_s,
+        "rate_hz": cfg.gait_rate_hz, "start_on_launch": False,
+        "allow_below_min_period": cfg.allow_below_min_period}}}, sort_keys=False))
     arguments = {
         "params": str(params), "arena": cfg.arena, "seed": "" if cfg.seed is None else str(cfg.seed),
-        "ground": cfg.ground, "tty": str(tty), "state_port": str(state_port), "natnet_port": str(natnet_port),
+        "ground": cfg.ground, "engine": cfg.engine, "tty": str(tty), "state_port": str(state_port),
+        "natnet_port": str(natnet_port),
         "natnet_version": cfg.natnet_version, "mocap_rate_hz": str(cfg.mocap_rate_hz),
         "truth_csv": str(truth_csv), "arena_json": str(arena_file), "record": "false",
         # joint torques in N m need the dry-friction force scale: no load feedback on viscous ground
         "load_port": str(load_port) if cfg.ground == "coulomb" else NO_PORT,
+        "controller": cfg.controller or "none", "post_map": cfg.arena,
+        "post_map_seed": "-1" if cfg.seed is None else str(cfg.seed),
+        **({} if cfg.atlas is None else {"atlas": str(Path(cfg.atlas).resolve())}),
     }
     try:
         sim = PackageIndex.from_env(env).share("oal_bringup") / "launch" / "sim.launch.xml"
@@ -139,6 +181,7 @@ def run_demo(cfg: DemoConfig, log: Any = print) -> DemoResult:
     """Run one complete simulated trial through every node; returns where everything is."""
     cfg.check()
     cfg.check_names()  # a refused run leaves no run folder behind
+    log(f"{cfg.gait}: {cfg.period()[1]}; mock world engine {cfg.engine}")
     t_start = time.monotonic()
     stamp = time.strftime("%Y%m%d_%H%M%S", time.gmtime())
     name = cfg.run_name or f"{stamp}_{cfg.gait}_{cfg.arena}"
@@ -162,7 +205,8 @@ def run_demo(cfg: DemoConfig, log: Any = print) -> DemoResult:
             for spec in specs:
                 log(f"starting {spec.name}")
                 sup.start(spec)
-            result.bag_dir = _run_trial(cfg, sup, run_dir / "bags", result.arena_file, log)
+            result.bags = _run_trial(cfg, sup, run_dir / "bags", result.arena_file, log)
+            result.bag_dir = result.bags[0]
             result.exit_codes.update(sup.stop_all())
         bad = {k: v for k, v in result.exit_codes.items() if v not in (0, None)}
         if bad:
@@ -174,6 +218,8 @@ def run_demo(cfg: DemoConfig, log: Any = print) -> DemoResult:
     if cfg.analyze:
         result.report = _analyze(result)
         result.free_ground = free_ground_reference(cfg)
+        if cfg.controller is not None:
+            result.batch_closed_loop = batch_closed_loop_reference(cfg)
     result.wall_time_s = time.monotonic() - t_start
     return result
 
@@ -203,33 +249,39 @@ class _SupervisedStack:
         return getattr(self._stack, name)
 
 
-def _run_trial(cfg: DemoConfig, sup: Supervisor, bags: Path, arena_file: Path, log: Any) -> Path:
-    """One trial by the lab protocol (oal trial's runner): record, run the cycles, stop."""
-    plan = TrialPlan(gait=cfg.gait, output_dir=bags, arena=cfg.arena, cycles=cfg.cycles, repeats=1,
-                     parameters={"period_s": cfg.period_s, "ramp_s": cfg.ramp_s, "rate_hz": cfg.gait_rate_hz})
+def _run_trial(cfg: DemoConfig, sup: Supervisor, bags: Path, arena_file: Path, log: Any) -> list[Path]:
+    """The trials by the lab protocol (oal trial's runner): start pose, record, run the cycles, stop."""
+    plan = TrialPlan(gait=cfg.gait, output_dir=bags, arena=cfg.arena, cycles=cfg.cycles, repeats=cfg.repeats,
+                     parameters={"period_s": cfg.period()[0], "ramp_s": cfg.ramp_s,
+                                 "rate_hz": cfg.gait_rate_hz})
     recorder = [str(rosenv.installed_executable("oal_tracking", "trial_recorder"))]
     context = rclpy.context.Context()
     rclpy.init(context=context)
-    stack = RosStack(context=context, recorder_cmd=recorder, log=log)
+    stack = RosStack(context=context, recorder_cmd=recorder, log=log, world_reset="required")
     try:
         supervised = _SupervisedStack(stack, sup, arena_file)
         if not supervised.wait(lambda: stack.count_publishers("mocap/midline") > 0
                                and stack.count_publishers("joint_states") > 0, 30.0):
             raise DemoError("the bridge or the driver never published (see the logs)")
-        outcome = run_trial(plan, supervised, 1, ask=lambda _: None)  # it logs "trial 1/1 done: ..."
-        return Path(outcome.bag)
+        # each trial logs "trial n/N done: ..." itself
+        return [Path(run_trial(plan, supervised, n, ask=lambda _: None).bag)
+                for n in range(1, plan.repeats + 1)]
     finally:
         stack.close()
         rclpy.utilities.try_shutdown(context=context)
 
 
 def free_ground_reference(cfg: DemoConfig, arena: str = "free") -> dict[str, Any]:
-    """The same gait (period, ramp, cycles) simulated in batch in ``arena`` (default free ground)."""
+    """The same gait (period, ramp, cycles) simulated in batch in ``arena`` (default free ground), on
+    the demo's engine."""
     robot = load_robot()
-    drive = ShapeDrive(find_gait(cfg.gait).evaluator(), cfg.period_s, 1.0, cfg.ramp_s)
-    world = World(robot, load_arena(arena, robot, seed=cfg.seed), cfg.ground,
-                  r0=drive.angles(np.array(-cfg.ramp_s)))
-    rec = simulate_gait(world, drive, cfg.cycles, exact_clearance=False)
+    drive = ShapeDrive(find_gait(cfg.gait).evaluator(), cfg.period()[0], 1.0, cfg.ramp_s)
+    a = load_arena(arena, robot, seed=cfg.seed)
+    if cfg.engine == "mujoco":
+        rec = run_engine_trial("mujoco", robot, a, drive, cfg.cycles, exact_clearance=False)
+    else:
+        world = World(robot, a, cfg.ground, r0=drive.angles(np.array(-cfg.ramp_s)))
+        rec = simulate_gait(world, drive, cfg.cycles, exact_clearance=False)
     s = rec.summary(robot.body_length_m)
     return {
         "arena": arena,
@@ -239,8 +291,30 @@ def free_ground_reference(cfg: DemoConfig, arena: str = "free") -> dict[str, Any
     }
 
 
+def batch_closed_loop_reference(cfg: DemoConfig, steps_per_cycle: int = 100) -> dict[str, Any]:
+    """The same closed loop (controller mode, start gait, arena, seed, period, cycles) run in batch by
+    oal_sim.closed_loop as `oal sim --controller` runs it (100 steps per cycle, start phase 0): what the
+    ROS demo's displacement is compared with."""
+    from oal_sim.closed_loop import closed_loop_trial  # the batch closed loop: only with --controller
+
+    assert cfg.controller is not None
+    robot = load_robot()
+    arena = load_arena(cfg.arena, robot, seed=cfg.seed)
+    world = World(robot, arena, cfg.ground)
+    run = closed_loop_trial(robot, world, cfg.controller, cfg.gait, cfg.period()[0], cfg.cycles,
+                            steps_per_cycle,
+                            0.0, atlas=cfg.atlas)
+    s = run.summary(robot.body_length_m)
+    return {
+        "displacement_per_cycle_bl": s["displacement_per_cycle_bl"],
+        "mean_displacement_per_cycle_bl": s["mean_displacement_per_cycle_bl"],
+        "decisions": s["decisions"],
+        "steps_per_cycle": steps_per_cycle,
+    }
+
+
 def _analyze(result: DemoResult) -> dict[str, Any]:
     report_dir = result.run_dir / "report"
-    metrics, kept = analyze([result.bag_dir], arena_file=result.arena_file)
+    metrics, kept = analyze(result.bags or [result.bag_dir], arena_file=result.arena_file)
     metrics["report"] = str(write_report(report_dir, metrics, kept))
     return metrics

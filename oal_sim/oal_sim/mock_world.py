@@ -22,20 +22,26 @@ import copy
 import csv
 import json
 import math
+import queue
 import socket
 import threading
 import time
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO
+from typing import IO, TYPE_CHECKING
 
 import numpy as np
 
+from oal_description.compliance import NAMES as COMPLIANCE_NAMES
+from oal_description.compliance import Compliance, ComplianceError
 from oal_description.robot import Robot
 from oal_driver.protocol.units import ticks_to_rad
 from oal_sim.lcp import ContactSolveError
 from oal_sim.world import StepResult, World, WorldError
+
+if TYPE_CHECKING:
+    from oal_sim.mujoco_world import MujocoStepper
 
 
 class MockWorldError(RuntimeError):
@@ -44,10 +50,12 @@ class MockWorldError(RuntimeError):
 
 @dataclass(frozen=True)
 class ServoReading:
-    """One state datagram of the mock bus: its send time and each servo's present position."""
+    """One state datagram of the mock bus: its send time, each servo's present position and (when the
+    bus sends them) its compliance registers."""
 
     t: float
     present_ticks: dict[int, int]
+    compliance: dict[int, tuple[int, ...]] | None = None  # register values in COMPLIANCE_NAMES order
 
 
 def parse_state_datagram(data: bytes) -> ServoReading:
@@ -56,11 +64,15 @@ def parse_state_datagram(data: bytes) -> ServoReading:
         msg = json.loads(data)
         t = float(msg["t"])
         present = {int(k): int(v) for k, v in msg["present_position"].items()}
+        compliance = None
+        if all(n in msg for n in COMPLIANCE_NAMES):  # checked when they change (MockWorld)
+            compliance = {int(k): tuple(int(msg[n][k]) for n in COMPLIANCE_NAMES)
+                          for k in msg["present_position"]}
     except (ValueError, KeyError, TypeError, AttributeError) as exc:
         raise MockWorldError(f"malformed mock-bus state datagram: {exc}") from None
     if not math.isfinite(t):
         raise MockWorldError("mock-bus state datagram has a non-finite time")
-    return ServoReading(t, present)
+    return ServoReading(t, present, compliance)
 
 
 def yaw_angles(robot: Robot, present_ticks: dict[int, int]) -> np.ndarray:
@@ -163,6 +175,14 @@ class LatestMarkers:
         """The body's path since the last update: (K,) times, (K, N, 2) markers; shows the last."""
         self.update(markers_xy[-1])
 
+    def mark(self) -> int:
+        """A mark of the path given so far: reached(mark) once all of it has been shown."""
+        return 0
+
+    def reached(self, mark: int) -> bool:
+        """This source shows a path at once."""
+        return True
+
     def markers(self, frame_index: int, t: float) -> tuple[np.ndarray, np.ndarray]:
         with self._lock:
             pos = self._pos.copy()
@@ -186,17 +206,28 @@ class MarkerPlayback(LatestMarkers):
         self._queue: deque[tuple[float, np.ndarray]] = deque()
         self._shown_t = -math.inf
         self.max_lag_s = 0.0  # the longest the shown body was behind the simulated one (s of its time)
+        self._pieces_in = self._pieces_out = 0  # pieces of path queued and shown (mark, reached)
         self.behind_frames = 0  # frames that ended still behind the simulated body
 
     def reset(self, markers_xy: np.ndarray) -> None:
         with self._lock:
             self._queue.clear()
+            self._pieces_out = self._pieces_in
         self.update(markers_xy)
 
     def follow(self, t: np.ndarray, markers_xy: np.ndarray) -> None:
         pieces = [(float(tk), self._lift(xy)) for tk, xy in zip(t, markers_xy, strict=True)]
         with self._lock:
             self._queue.extend(pieces)
+            self._pieces_in += len(pieces)
+
+    def mark(self) -> int:
+        with self._lock:
+            return self._pieces_in
+
+    def reached(self, mark: int) -> bool:
+        with self._lock:
+            return self._pieces_out >= mark
 
     def markers(self, frame_index: int, t: float) -> tuple[np.ndarray, np.ndarray]:
         with self._lock:
@@ -209,6 +240,7 @@ class MarkerPlayback(LatestMarkers):
                     shown = nxt
                     self._shown_t = t_next
                     self._queue.popleft()
+                    self._pieces_out += 1
                     continue
                 if shown is start:  # a piece longer than the bound: go part of the way (straight)
                     shown = start + (nxt - start) * (self.max_move_m / d)
@@ -225,7 +257,7 @@ class MarkerPlayback(LatestMarkers):
 class MockWorld:
     """Steps the world from servo readings and keeps the marker source current."""
 
-    def __init__(self, robot: Robot, world: World, markers: LatestMarkers,
+    def __init__(self, robot: Robot, world: World | MujocoStepper, markers: LatestMarkers,
                  truth_csv: IO[str] | None = None, max_step_s: float = 0.05, hold_start_shape: bool = False,
                  loads: ServoLoadSender | None = None, piece_m: float = 0.002) -> None:
         self.robot = robot
@@ -244,10 +276,22 @@ class MockWorld:
         self.loads = loads
         self.max_torque_nm = 0.0
         self._last: tuple[float, np.ndarray] | None = None
+        # the state a trial starts from (reset_to_start); resets asked for from another thread wait in
+        # a queue for the stepping loop (a lock would starve: the loop takes it back at once)
+        self._initial_state = copy.deepcopy(world.state)
+        self._reset_requests: queue.SimpleQueue[tuple[threading.Event, list[np.ndarray]]]
+        self._reset_requests = queue.SimpleQueue()
+        self.resets = 0
+        self.reset_mark = 0
+        self._reset_t = -math.inf  # servo readings sent before the last reset are not applied
         # the last state whose markers went to the marker source: (time, pose, actual joint angles)
         self._shown: tuple[float, np.ndarray, np.ndarray] = (0.0, world.state.pose.copy(),
                                                              world.state.r.copy())
         self._csv = csv.writer(truth_csv) if truth_csv is not None else None
+        # the servos' compliance registers as first seen (the World's law stands for them) and now
+        self._compliance0: tuple[tuple[int, ...], ...] | None = None
+        self._compliance: tuple[tuple[int, ...], ...] | None = None
+        self.compliance_changes = 0
         if self._csv is not None:
             n_markers = len(robot.marker_s_m)
             self._csv.writerow(["t", "x", "y", "heading", "n_contacts", "min_gap_m",
@@ -262,10 +306,15 @@ class MockWorld:
         speed); the world's AX-12A model adds compliance and the torque limit, so the body's
         actual joint angles can lag them (the markers show the actual body)."""
         r = yaw_angles(self.robot, reading.present_ticks)
+        self._follow_compliance(reading)
         if self._last is None:
             if not self.hold_start_shape:
                 self.world.set_shape(r)
             self._last = (reading.t, r)
+            if self.resets:  # carried back: the markers go on from where the reset's path takes them
+                st = self.world.state
+                self.markers.follow(*self._marker_path([(reading.t, st.pose.copy(), st.r.copy())]))
+                return None
             self._shown = (reading.t, self.world.state.pose.copy(), self.world.state.r.copy())
             self.markers.reset(self.world.markers())
             return None
@@ -313,6 +362,34 @@ class MockWorld:
                                     "" if t_sent is None else f"{t_sent:.6f}"])
         return result
 
+    def _follow_compliance(self, reading: ServoReading) -> None:
+        """The World's servo law follows the yaw servos' compliance registers once they change from
+        those first seen (which the World's own law stands for: robot.yaml's servo, docs/compliance.md)."""
+        if reading.compliance is None or self.world.servo.stiff:
+            return
+        try:
+            now = tuple(reading.compliance[j.servo_id] for j in self.robot.yaw_joints)
+        except KeyError as exc:
+            raise MockWorldError(f"mock-bus state lacks the compliance of servo {exc}") from None
+        if self._compliance0 is None:
+            self._compliance0 = self._compliance = now
+            return
+        if now == self._compliance:
+            return
+        try:
+            regs = [Compliance.from_mapping(dict(zip(COMPLIANCE_NAMES, v, strict=True)),
+                                            f"servo {j.servo_id}")
+                    for v, j in zip(now, self.robot.yaw_joints, strict=True)]
+        except ComplianceError as exc:
+            raise MockWorldError(f"mock-bus compliance registers: {exc}") from None
+        if not isinstance(self.world, World):  # MuJoCo builds its servos once, from robot.yaml
+            raise MockWorldError("the servos' compliance registers changed at run time: the mujoco "
+                                 "engine keeps robot.yaml's servo law; run-time compliance needs the "
+                                 "quasistatic engine")
+        self._compliance = now
+        self.compliance_changes += 1
+        self.world.set_servo(regs)
+
     def _advance(self, t0: float, r0: np.ndarray, r: np.ndarray, dt: float,
                  n: int) -> tuple[StepResult, list[tuple[float, np.ndarray, np.ndarray]]]:
         """Move the body from servo angles r0 to r over dt seconds in n exponential-midpoint steps;
@@ -345,10 +422,48 @@ class MockWorld:
         return np.concatenate(times), np.concatenate(marks)
 
     def run(self, listener: ServoStateListener, stop: threading.Event, idle_timeout_s: float = 0.5) -> None:
-        """Follow the servo stream until stop is set."""
+        """Follow the servo stream until stop is set (checked between readings: a world far behind
+        the stream, e.g. MuJoCo's on a loaded machine, still stops at once)."""
         while not stop.is_set():
             for reading in self.catch_up(listener.receive_all(idle_timeout_s)):
-                self.apply(reading)
+                if stop.is_set():
+                    break
+                self._serve_resets()
+                if reading.t >= self._reset_t:  # sent after the last reset
+                    self.apply(reading)
+            self._serve_resets()
+
+    def request_reset(self, timeout_s: float = 10.0) -> np.ndarray:
+        """reset_to_start from another thread (the reset service): done by the stepping loop of run
+        between two readings; returns the pose, MockWorldError if the loop did not get to it."""
+        done, box = threading.Event(), list[np.ndarray]()
+        self._reset_requests.put((done, box))
+        if not done.wait(timeout_s):
+            raise MockWorldError(f"the mock world did not get to the reset within {timeout_s:g} s")
+        return np.asarray(box[0])
+
+    def _serve_resets(self) -> None:
+        while not self._reset_requests.empty():
+            done, box = self._reset_requests.get()
+            box.append(self.reset_to_start())
+            done.set()
+
+    def reset_to_start(self) -> np.ndarray:
+        """Put the body back in its start state (the arena's start pose, the start shape), as an
+        experimenter carries the robot back before a trial: the markers travel there (the marker
+        source's speed bound: no jump for the bridge's continuity gate), in the servos' present shape
+        as at launch (the start shape with hold_start_shape). In the stepping thread (from another one:
+        request_reset). Returns the pose."""
+        self.world.state = copy.deepcopy(self._initial_state)
+        self.world.set_shape(self.world.state.r)  # also drops the world's caches of the old state
+        # the world may lag the servo stream: readings sent before now belong to the last trial
+        self._reset_t = time.time()  # the mock bus stamps its readings with time.time()
+        self._last = None  # the next reading sets the servos' shape, as at launch
+        st = self.world.state
+        self.markers.follow(*self._marker_path([(self._shown[0], st.pose.copy(), st.r.copy())]))
+        self.reset_mark = self.markers.mark()  # the markers are back at the start once this is reached
+        self.resets += 1
+        return np.asarray(st.pose.copy())
 
     def catch_up(self, queued: list[ServoReading]) -> list[ServoReading]:
         """The queued readings to step through: when the world fell behind the stream, every one at

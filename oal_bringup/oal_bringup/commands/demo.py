@@ -21,12 +21,27 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "--arena", default="sparse_posts", help="arena name from config/arenas (default: %(default)s)"
     )
     p.add_argument("--cycles", type=int, default=3, help="gait cycles (default: %(default)s)")
-    p.add_argument("--period", type=float, default=4.0, help="gait period, s (default: %(default)s)")
-    p.add_argument("--ramp", type=float, default=1.0, help="ramp in/out, s (default: %(default)s)")
+    p.add_argument("--repeats", type=int, default=1,
+                   help="trials in a row, each from the arena's start pose (default: %(default)s)")
+    p.add_argument("--period", type=float, default=None,
+                   help="gait period, s (default: the gait's valid period, its measured min_period_s, "
+                        "at least 4 s; `oal gaits show NAME`)")
+    p.add_argument("--allow-below-min-period", action="store_true",
+                   help="let the gait generator run a period below the gait's min_period_s (warned)")
+    p.add_argument("--engine", default="quasistatic",
+                   help="the mock world's physics: quasistatic (default) or mujoco (docs/mujoco.md)")
+    p.add_argument("--ramp", type=float, default=None,
+                   help="ramp in/out, s (default: 1, with --controller half a period)")
     p.add_argument("--seed", type=int, default=None, help="seed of a random arena (default: the file's)")
     p.add_argument("--ground", choices=("coulomb", "viscous"), default="coulomb", help="ground model")
     p.add_argument("--out", default="out/demo", help="output directory (default: %(default)s)")
     p.add_argument("--name", default=None, help="run directory name (default: <UTC time>_<gait>_<arena>)")
+    p.add_argument("--controller", choices=("lab", "proprioceptive"), default=None,
+                   help="closed loop: add the controller node (oal_control) in this mode; --gait is its "
+                        "start gait, the ramp half a period (as `oal sim --controller`), and the batch "
+                        "closed loop of the same arena, seed and period is run beside it for comparison")
+    p.add_argument("--atlas", default=None,
+                   help="with --controller: the controller's atlas file (default config/control/atlas.json)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=run)
 
@@ -34,6 +49,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 def run(args: argparse.Namespace) -> int:
     import json
     import sys
+    from dataclasses import replace
     from pathlib import Path
 
     from oal_bringup.demo import DemoConfig, DemoError, run_demo
@@ -44,12 +60,23 @@ def run(args: argparse.Namespace) -> int:
         arena=args.arena,
         cycles=args.cycles,
         period_s=args.period,
-        ramp_s=args.ramp,
+        ramp_s=args.ramp if args.ramp is not None else 1.0,
         seed=args.seed,
         ground=args.ground,
         out_dir=Path(args.out),
         run_name=args.name,
+        repeats=args.repeats,
+        engine=args.engine,
+        allow_below_min_period=args.allow_below_min_period,
+        controller=args.controller,
+        atlas=Path(args.atlas) if args.atlas else None,
     )
+    if args.controller and args.ramp is None:  # the batch closed loop's ramp: half the (valid) period
+        try:
+            cfg = replace(cfg, ramp_s=0.5 * cfg.period()[0])
+        except DemoError as exc:
+            print(f"oal demo: failed: {exc}", file=sys.stderr)
+            return 1
     log = (
         (lambda text: print(text, file=sys.stderr, flush=True))
         if args.json
@@ -60,10 +87,11 @@ def run(args: argparse.Namespace) -> int:
     except (DemoError, SupervisorError) as exc:
         print(f"oal demo: failed: {exc}", file=sys.stderr)
         return 1
-    bag = res.report.get("bags", [{}])[0] if res.report else {}
+    bag = (res.report.get("bags") or [{}])[0] if res.report else {}  # none analysed: the report says why
     summary: dict[str, Any] = {
         "run_dir": str(res.run_dir),
         "bag": str(res.bag_dir),
+        "bags": [str(b) for b in res.bags],
         "logs": str(res.log_dir),
         "report": res.report.get("report"),
         "arena": str(res.arena_file),
@@ -77,6 +105,16 @@ def run(args: argparse.Namespace) -> int:
         "p_detrimental": res.report.get("p_detrimental"),
         "free_ground_displacement_per_cycle_bl": res.free_ground.get("mean_displacement_per_cycle_bl"),
     }
+    if args.controller:
+        batch = res.batch_closed_loop.get("mean_displacement_per_cycle_bl")
+        summary.update({
+            "controller": args.controller,
+            "decisions": len(bag.get("decisions", [])),
+            "batch_closed_loop_displacement_per_cycle_bl": batch,
+            "batch_closed_loop_decisions": len(res.batch_closed_loop.get("decisions", [])),
+            "ros_minus_batch_bl_per_cycle": (None if batch is None or not bag
+                                             else bag["displacement_per_cycle_bl"] - batch),
+        })
     if args.json:
         print(json.dumps(summary, indent=2))
         return 0
@@ -95,6 +133,13 @@ def run(args: argparse.Namespace) -> int:
         if bag and args.arena != "free":
             gain = bag["displacement_per_cycle_bl"] - free
             print(f"  the posts {'help' if gain > 0 else 'hinder'}: {gain:+.3f} BL/cycle against free ground")
+    if args.controller and summary.get("ros_minus_batch_bl_per_cycle") is not None:
+        print(f"  closed loop ({args.controller}): {summary['decisions']} gait switches in the ROS stack; "
+              "the "
+              f"batch closed loop of the same arena, seed and period: "
+              f"{summary['batch_closed_loop_displacement_per_cycle_bl']:+.3f} BL/cycle "
+              f"({summary['batch_closed_loop_decisions']} decisions), ROS - batch "
+              f"{summary['ros_minus_batch_bl_per_cycle']:+.3f} BL/cycle")
     print(f"  bag:      {res.bag_dir}")
     print(f"  report:   {summary['report']}")
     print(f"  pictures: {Path(summary['report']).parent if summary['report'] else '-'}")

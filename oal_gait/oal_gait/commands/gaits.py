@@ -66,6 +66,9 @@ def _gait_info(g: Gait) -> dict[str, Any]:
         info["prediction"] = g.prediction
     if g.evaluation is not None:
         info["evaluation"] = g.evaluation
+    # the measured validity of the quasi-static prediction (issue 22); null when not measured
+    info["min_period_s"] = g.min_period_s
+    info["validity"] = g.validity
     return info
 
 
@@ -136,6 +139,10 @@ def run_show(args: argparse.Namespace) -> int:
             f"{ev_['mean_bl']:+.4f} BL per cycle, 95 % interval "
             f"[{ev_['ci95'][0]:+.4f}, {ev_['ci95'][1]:+.4f}]"
         )
+    if gait.validity is not None:
+        v = gait.validity
+        mp = "no tested period" if v["min_period_s"] is None else f"{v['min_period_s']:g} s"
+        print(f"quasi-static motion valid from a period of {mp} ({v['table']}: {v['command']})")
     print("phase  " + " ".join(f"{n:>8}" for n in robot.yaw_joint_names))
     for p, row in zip(phase, angles, strict=True):
         print(f"{p:5.3f}  " + " ".join(f"{x:8.4f}" for x in row))

@@ -10,6 +10,10 @@ from oal_driver.mock.options import optional_port
 if TYPE_CHECKING:
     from types import FrameType
 
+    from oal_sim.mock_world import MockWorld
+    from oal_sim.mujoco_world import MujocoStepper
+    from oal_sim.reset_service import ResetService
+
 DESCRIPTION = ("Follow the mock bus's servo positions (its --state-udp stream), move the simulated "
                "body among the arena's obstacles, and serve its eight midline markers to the mocap "
                "bridge through an embedded NatNet server. Runs until SIGINT/SIGTERM.")
@@ -64,6 +68,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--seed", type=_optional_int, default=None, help="seed for a random arena ('' = the file's)"
     )
     p.add_argument("--ground", choices=("coulomb", "viscous"), default="coulomb", help="ground model")
+    p.add_argument("--engine", default="quasistatic",
+                   help="quasistatic (default) or mujoco (the dynamic engine, docs/mujoco.md: mass, inertia, "
+                        "servo dynamics; AX-12A servos and Coulomb ground only)")
     p.add_argument(
         "--command-port",
         type=int,
@@ -95,6 +102,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="send the simulated yaw joint torques to the mock bus's --load-udp PORT (present load "
         "and joint_states effort then carry them; none (or '') = no load feedback)",
     )
+    p.add_argument(
+        "--reset-service", action=argparse.BooleanOptionalAction, default=True,
+        help="serve /mock_world/reset (std_srvs/Trigger): the trial runner puts the body back at the "
+        "arena's start pose before each trial (default on)",
+    )
     p.set_defaults(func=run)
 
 
@@ -106,6 +118,7 @@ def run(args: argparse.Namespace) -> int:
 
     from oal_description.arena import load_arena
     from oal_description.robot import load_robot
+    from oal_sim.engines import EngineError, check_engine_args
     from oal_sim.mock_world import (
         MarkerPlayback,
         MockWorld,
@@ -116,6 +129,10 @@ def run(args: argparse.Namespace) -> int:
     from oal_sim.world import World
     from oal_tracking.natnet.sim import NatNetServer, ServerConfig
 
+    try:
+        check_engine_args(args.engine, ground=args.ground, servo=args.servo)
+    except EngineError as exc:
+        raise SystemExit(f"oal mock-world: {exc}") from None
     robot = load_robot()
     r0 = None
     if args.post_at:
@@ -142,7 +159,13 @@ def run(args: argparse.Namespace) -> int:
     if args.arena_json:
         with open(args.arena_json, "w") as fh:
             json.dump(arena.to_dict(), fh, indent=2)
-    world = World(robot, arena, args.ground, r0=r0, servo=args.servo)
+    world: World | MujocoStepper
+    if args.engine == "mujoco":
+        from oal_sim.mujoco_world import MujocoStepper, MujocoWorld
+
+        world = MujocoStepper(MujocoWorld(robot, arena, r0=r0))
+    else:
+        world = World(robot, arena, args.ground, r0=r0, servo=args.servo)
     if not (args.max_marker_speed > 0 and args.rate > 0):
         raise SystemExit("oal mock-world: --max-marker-speed and --rate must be > 0")
     markers = MarkerPlayback(world.markers(), args.marker_height, args.max_marker_speed / args.rate)
@@ -165,16 +188,21 @@ def run(args: argparse.Namespace) -> int:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    reset_service = _start_reset_service(mock, arena.name) if args.reset_service else None
     server.start()
     print(
         f"mock world ready: arena {arena.name} ({len(arena.posts)} posts, {len(arena.walls)} walls), "
-        f"ground {args.ground}, NatNet {args.version} on command port {server.command_port}, "
-        f"servo state on udp {listener.port}",
+        f"ground {args.ground}, engine {args.engine}, NatNet {args.version} on command port "
+        f"{server.command_port}, "
+        f"servo state on udp {listener.port}"
+        + (f"; {reset_service.service} serves the start pose" if reset_service is not None else ""),
         flush=True,
     )
     try:
         mock.run(listener, stop)
     finally:
+        if reset_service is not None:
+            reset_service.close()
         server.stop()
         listener.close()
         if loads is not None:
@@ -189,7 +217,28 @@ def run(args: argparse.Namespace) -> int:
         f"{markers.behind_frames} frames, at most {markers.max_lag_s * 1000:.0f} ms"
         + (
             f"; {loads.sent} load datagrams, max |joint torque| {mock.max_torque_nm:.3f} N m" if loads else ""
-        ),
+        )
+        + (f"; {world.physics_steps} MuJoCo steps, {world.rest_intervals} intervals at rest"
+           if not isinstance(world, World) else ""),
         flush=True,
     )
     return 0
+
+
+def _start_reset_service(mock: MockWorld, arena_name: str) -> ResetService:
+    """Serve /mock_world/reset: the body back at the start; the answer names the pose."""
+    from oal_sim.reset_service import ResetService
+
+    def reset() -> str:
+        import time
+
+        x, y, h = mock.request_reset()
+        t0 = time.monotonic()
+        while not mock.markers.reached(mock.reset_mark) and time.monotonic() - t0 < 8.0:
+            time.sleep(0.02)  # the markers travel back at their speed bound
+        back = (f"markers back in {time.monotonic() - t0:.2f} s" if mock.markers.reached(mock.reset_mark)
+                else "markers still on their way after 8 s")
+        return (f"mock world reset to the start of arena {arena_name}: x={x:.4f} y={y:.4f} "
+                f"heading={h:.4f} (reset {mock.resets}, {back})")
+
+    return ResetService(reset).start()

@@ -34,7 +34,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument("--only", choices=IDS, help="run one study only")
     p.add_argument("--cycles", type=int, default=3, help="gait cycles per trial (default 3, as the paper)")
-    p.add_argument("--period", type=float, default=4.0, help="gait period in s (default 4)")
+    p.add_argument("--period", type=float, default=None,
+                   help="gait period in s (default: each gait's valid period, its measured min_period_s, at "
+                        "least 4 s; printed)")
     p.add_argument(
         "--steps-per-cycle", type=int, default=100, help="simulation steps per cycle (default 100)"
     )
@@ -48,6 +50,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import sys
     import time
     from pathlib import Path
 
@@ -55,7 +58,12 @@ def run(args: argparse.Namespace) -> int:
     from oal_sim.bootstrap import StatsError
     from oal_sim.study import Settings, StudyError, run_study
 
-    if args.cycles < 1 or args.steps_per_cycle < 8 or not args.period > 0 or args.resamples < 100:
+    if (
+        args.cycles < 1
+        or args.steps_per_cycle < 8
+        or not (args.period is None or args.period > 0)
+        or args.resamples < 100
+    ):
         raise SystemExit(
             "oal study: need --cycles >= 1, --steps-per-cycle >= 8, --period > 0, --resamples >= 100"
         )
@@ -69,6 +77,9 @@ def run(args: argparse.Namespace) -> int:
         scheduler=scheduler,
         progress=progress,
     )
+    if args.period is None:
+        print("periods: each gait at its valid period (its measured min_period_s, at least 4 s; "
+              "`oal gaits show NAME`)", file=sys.stderr)
     t0 = time.perf_counter()
     try:
         entries = run_study(args.seeds, args.only, settings, out=args.out)
