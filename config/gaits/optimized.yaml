@@ -5,7 +5,8 @@
 library: optimized
 gaits:
 - name: head_contact_left_table
-  validity: {min_period_s: 16.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
+  validity: {min_period_s: 16.0, table: config/gaits/validity.md, command: oal validity --write --jobs
+      2}
   description: 'The paper''s lattice method: optimal lattice path for a left-hand post on link 1, 0.770
     BL by the paper''s first-order score (model: coulomb ground, theta_m 1.125 rad, 41^2 lattice). Open
     path closed by the straight return stroke, 101 samples uniform in arc length; scaled by 0.999888 so
@@ -139,7 +140,8 @@ gaits:
         worst, over the post''s centre 0 and +-2 mm from its place off the midline, of: centroid forward
         displacement per cycle (BL) - 10 x max(0, |turn| - 0.1 rad)', joint_limit_rad: 1.5708}
 - name: head_contact_right_table
-  validity: {min_period_s: 16.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
+  validity: {min_period_s: 16.0, table: config/gaits/validity.md, command: oal validity --write --jobs
+      2}
   description: 'The paper''s lattice method: optimal lattice path for a right-hand post on link 1, 0.770
     BL by the paper''s first-order score (model: coulomb ground, theta_m 1.125 rad, 41^2 lattice). Open
     path closed by the straight return stroke, 101 samples uniform in arc length; scaled by 0.999888 so
@@ -273,7 +275,8 @@ gaits:
         worst, over the post''s centre 0 and +-2 mm from its place off the midline, of: centroid forward
         displacement per cycle (BL) - 10 x max(0, |turn| - 0.1 rad)', joint_limit_rad: 1.5708}
 - name: head_contact_left_ellipse
-  validity: {min_period_s: 8.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
+  validity: {min_period_s: 8.0, table: config/gaits/validity.md, command: oal validity --write --jobs
+      2}
   description: 'Ellipse template fitted to the effective head-contact paths (> 0.1 BL) of both post sides:
     flatness 0.797, orientation 1.019 rad, clockwise like the paths. Same template for a left-hand post
     (the fit is shared by both sides).'
@@ -284,7 +287,8 @@ gaits:
   shape:
     template: {family: ellipse, amplitude: 1.0940143042760453, phi: 1.3453976231923783, theta: 1.0189375563609246}
 - name: head_contact_right_ellipse
-  validity: {min_period_s: 8.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
+  validity: {min_period_s: 8.0, table: config/gaits/validity.md, command: oal validity --write --jobs
+      2}
   description: 'Ellipse template fitted to the effective head-contact paths (> 0.1 BL) of both post sides:
     flatness 0.797, orientation 1.019 rad, clockwise like the paths. Same template for a right-hand post
     (the fit is shared by both sides).'
@@ -295,7 +299,8 @@ gaits:
   shape:
     template: {family: ellipse, amplitude: 1.0940143042760453, phi: 1.3453976231923783, theta: 1.0189375563609246}
 - name: refined_link1_left
-  validity: {min_period_s: 16.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
+  validity: {min_period_s: 16.0, table: config/gaits/validity.md, command: oal validity --write --jobs
+      2}
   description: 'Refined gait for a left-hand post met by link 1 at phase 0.908: predicted +0.264 BL forward,
     +0.104 BL lateral, turn -0.087 rad per cycle (contact 16% of the cycle). Fourier gait (3 harmonics)
     from Nelder-Mead from ellipse(phi=+0.000) at the joint limit.'
@@ -426,7 +431,8 @@ gaits:
         worst, over the post''s centre 0 and +-2 mm from its place off the midline, of: centroid forward
         displacement per cycle (BL) - 10 x max(0, |turn| - 0.1 rad)', joint_limit_rad: 1.5708}
 - name: refined_link1_right
-  validity: {min_period_s: 16.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
+  validity: {min_period_s: 16.0, table: config/gaits/validity.md, command: oal validity --write --jobs
+      2}
   description: 'Refined gait for a right-hand post met by link 1 at phase 0.908: predicted +0.264 BL forward,
     -0.104 BL lateral, turn +0.087 rad per cycle (contact 16% of the cycle). Fourier gait (3 harmonics)
     from Nelder-Mead from ellipse(phi=+0.000) at the joint limit, mirrored from the left-post gait.'
@@ -550,7 +556,8 @@ gaits:
     side: right
     model: *id001
 - name: refined_link2_left
-  validity: {min_period_s: 4.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
+  validity: {min_period_s: 4.0, table: config/gaits/validity.md, command: oal validity --write --jobs
+      2}
   description: 'Refined gait for a left-hand post met by link 2 at phase 0.283: predicted +0.166 BL forward,
     +0.127 BL lateral, turn +0.050 rad per cycle (contact 23% of the cycle). Fourier gait (3 harmonics)
     from Nelder-Mead from ellipse_phi45_theta126.'
@@ -674,7 +681,8 @@ gaits:
     side: left
     model: *id001
 - name: refined_link2_right
-  validity: {min_period_s: 4.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
+  validity: {min_period_s: 4.0, table: config/gaits/validity.md, command: oal validity --write --jobs
+      2}
   description: 'Refined gait for a right-hand post met by link 2 at phase 0.283: predicted +0.166 BL forward,
     -0.127 BL lateral, turn -0.050 rad per cycle (contact 23% of the cycle). Fourier gait (3 harmonics)
     from Nelder-Mead from ellipse_phi45_theta126, mirrored from the left-post gait.'
@@ -798,7 +806,8 @@ gaits:
     side: right
     model: *id001
 - name: refined_link3_left
-  validity: {min_period_s: 4.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
+  validity: {min_period_s: 4.0, table: config/gaits/validity.md, command: oal validity --write --jobs
+      2}
   description: 'Refined gait for a left-hand post met by link 3 at phase 0.743: predicted +0.183 BL forward,
     +0.012 BL lateral, turn +0.093 rad per cycle (contact 51% of the cycle). Fourier gait (3 harmonics)
     from Nelder-Mead from lattice optimum (paper''s method) closed into a cycle.'
@@ -922,7 +931,8 @@ gaits:
     side: left
     model: *id001
 - name: refined_link3_right
-  validity: {min_period_s: 4.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
+  validity: {min_period_s: 4.0, table: config/gaits/validity.md, command: oal validity --write --jobs
+      2}
   description: 'Refined gait for a right-hand post met by link 3 at phase 0.743: predicted +0.183 BL forward,
     -0.012 BL lateral, turn -0.093 rad per cycle (contact 51% of the cycle). Fourier gait (3 harmonics)
     from Nelder-Mead from lattice optimum (paper''s method) closed into a cycle, mirrored from the left-post
@@ -1046,3 +1056,160 @@ gaits:
     i0: 3
     side: right
     model: *id001
+- name: arena_dense
+  description: 'Designed over random dense_posts arenas (CMA-ES on the mean displacement per cycle over
+    3 design seeds, the simulator in the loop): +0.165 BL per cycle on 50 test seeds [+0.128, +0.206];
+    above (paired 95 % interval > 0) 0 of 1 library gaits tested (not: travelling_wave).'
+  source: {kind: optimizer, detail: 'oal design --arena dense_posts --name arena_dense --start travelling_wave
+      --design-seeds 1000:1003 --test-seeds 0:50 --generations 5 --popsize 6 --sigma0 0.12 --cma-seed
+      21 --cycles 3 --steps-per-cycle 100 --against travelling_wave'}
+  n_yaw_joints: 6
+  fs: 0.5
+  shape:
+    table:
+      space: shape
+      samples:
+      - [0.02144600468523175, 1.0534867645942134]
+      - [0.13478458284957218, 1.0632745017909917]
+      - [0.2496548586608577, 1.0668292931168462]
+      - [0.3632312708739328, 1.063896389672736]
+      - [0.4727091504485318, 1.0543490865790415]
+      - [0.575398706014541, 1.038194169393985]
+      - [0.6688150727124283, 1.0155729467038213]
+      - [0.7507612636967275, 0.9867578278335454]
+      - [0.819401114030143, 0.9521445625139812]
+      - [0.8733196599908005, 0.9122404130774748]
+      - [0.9115688404621196, 0.8676486738735837]
+      - [0.9336969253725877, 0.8190500819733263]
+      - [0.9397606507582322, 0.7671817732644401]
+      - [0.9303196505984545, 0.7128145248162729]
+      - [0.906413400518428, 0.6567290848228956]
+      - [0.8695215056437632, 0.5996924233638066]
+      - [0.8215087524968969, 0.5424347395124274]
+      - [0.7645568820502309, 0.4856280328853417]
+      - [0.70108550889443, 0.4298669915279315]
+      - [0.6336649933956645, 0.3756528650644771]
+      - [0.564924356201184, 0.32338088524424236]
+      - [0.49745749752852986, 0.27333166917803975]
+      - [0.4337310412351315, 0.2256668981838463]
+      - [0.3759970636981613, 0.1804294123001649]
+      - [0.3262137921874977, 0.1375477026112747]
+      - [0.28597707292115704, 0.0968446261701808]
+      - [0.25646502545077676, 0.058050017096619735]
+      - [0.23839783103922232, 0.02081672774680704]
+      - [0.23201406489206264, -0.01526048932994345]
+      - [0.2370643945533725, -0.05062395022674179]
+      - [0.2528228502975307, -0.08573062864307657]
+      - [0.2781152497875714, -0.12102918475304492]
+      - [0.31136375072028555, -0.15693727506212796]
+      - [0.35064593319685666, -0.19381997573283538]
+      - [0.3937662984052114, -0.2319701136222574]
+      - [0.4383376301200871, -0.27159123273373786]
+      - [0.48186931610063544, -0.3127838312744515]
+      - [0.5218594800605557, -0.35553538928633843]
+      - [0.5558876402179128, -0.39971457294225865]
+      - [0.5817045922559296, -0.44506985379814845]
+      - [0.5973163134687782, -0.4912326247875133]
+      - [0.601058897403692, -0.5377247350701433]
+      - [0.5916618468933655, -0.5839702086516054]
+      - [0.5682974666938329, -0.629310762538636]
+      - [0.5306145903394305, -0.6730246043713687]
+      - [0.47875543179790314, -0.7143478717914522]
+      - [0.4133549513385748, -0.7524979804414461]
+      - [0.3355227454804647, -0.7866980778344562]
+      - [0.24680809096597264, -0.816201758865605]
+      - [0.14914937042444396, -0.8403171869452978]
+      - [0.04480966155753682, -0.8584297830568314]
+      - [-0.06369923735156602, -0.8700226928524226]
+      - [-0.17370166243596044, -0.8746943175348398]
+      - [-0.28244882136436555, -0.8721722950758457]
+      - [-0.38721220530567213, -0.862323440757237]
+      - [-0.4853763733022062, -0.8451592957801904]
+      - [-0.5745278285597412, -0.8208370848561245]
+      - [-0.65253684443396, -0.7896560429106038]
+      - [-0.7176293475910088, -0.7520492316946823]
+      - [-0.7684463180930657, -0.7085711235477498]
+      - [-0.8040886085213244, -0.6598813762832061]
+      - [-0.8241456010175313, -0.6067253550072181]
+      - [-0.8287066939822979, -0.549912068991255]
+      - [-0.8183552188059322, -0.49029028055078305]
+      - [-0.79414500984851, -0.4287236051144614]
+      - [-0.7575604658487152, -0.3660654551190564]
+      - [-0.7104615262220845, -0.3031346838703197]
+      - [-0.6550155205559206, -0.24069275896203157]
+      - [-0.5936183150537386, -0.17942323919818293]
+      - [-0.5288075592187657, -0.11991424619813118]
+      - [-0.46317111622935725, -0.06264451491942075]
+      - [-0.399253931306084, -0.00797347999887621]
+      - [-0.33946664783087754, 0.043864288401250465]
+      - [-0.28599921907241765, 0.09276013958053866]
+      - [-0.2407425862776342, 0.13872788784859427]
+      - [-0.20522120786791068, 0.18189600748050955]
+      - [-0.18053883965276737, 0.222495789152884]
+      - [-0.16733949596810424, 0.2608459118592594]
+      - [-0.16578498310561426, 0.29733400992112624]
+      - [-0.17554980840021692, 0.3323959195930102]
+      - [-0.19583365171385, 0.36649337021735495]
+      - [-0.22539096264424344, 0.4000909380934212]
+      - [-0.2625766386870373, 0.43363310532725896]
+      - [-0.3054061683399758, 0.46752226010160947]
+      - [-0.35162810900693053, 0.5020984392806049]
+      - [-0.39880633076486716, 0.5376215503314339]
+      - [-0.4444091091596759, 0.5742567194964164]
+      - [-0.48590190554047386, 0.612063300201226]
+      - [-0.5208405407144198, 0.6509879438648416]
+      - [-0.5469614516298321, 0.690861989277787]
+      - [-0.5622658219678112, 0.731403271730836]
+      - [-0.5650945923824889, 0.7722222946161089]
+      - [-0.5541916770916605, 0.812832549916368]
+      - [-0.5287531292385078, 0.8526646253969611]
+      - [-0.4884604932203135, 0.8910836006930952]
+      - [-0.4334971404737141, 0.9274091166547032]
+      - [-0.36454698626500404, 0.9609374064503557]
+      - [-0.2827756075887028, 0.9909645064374321]
+      - [-0.18979440429569958, 1.0168098221729744]
+      - [-0.08760904503829176, 1.0378392116735018]
+      - [0.02144600468523175, 1.0534867645942134]
+  evaluation:
+    method: arena-distribution design, quasi-static simulator
+    arena: dense_posts
+    test_seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 23,
+      24, 25, 26, 27, 28, 29, 30, 31, 32, 33, 34, 35, 36, 37, 38, 39, 40, 41, 42, 43, 44, 45, 46, 47,
+      48, 49]
+    mean_bl: 0.16529963864021713
+    sd_bl: 0.14088787307297773
+    ci95: [0.12837959335717708, 0.20558777655720936]
+    jams: 0
+    resamples: 10000
+    against:
+      travelling_wave:
+        mean_bl: 0.2113785950349055
+        ci95: [0.162240624298169, 0.2630457905769761]
+        jams: 0
+        difference_bl: -0.04607895639468842
+        difference_ci95: [-0.11746888847453817, 0.02492500399399791]
+        paired_seeds: 50
+        beats: false
+    beats_all: false
+    design:
+      arena: dense_posts
+      start: travelling_wave
+      design_seeds: [1000, 1001, 1002]
+      generations: 5
+      popsize: 6
+      sigma0_rad: 0.12
+      cma_seed: 21
+      harmonics: 3
+      trial: {cycles: 3, period_s: 4.0, steps_per_cycle: 100, ground: coulomb}
+      design_mean_bl: 0.43783259126396024
+      start_design_mean_bl: 0.1785831744313716
+      candidates: 31
+      trials: 93
+      infeasible_candidates: 0
+      history:
+      - {generation: 0, best_bl: 0.1785831744313716, mean_feasible_bl: 0.1785831744313716, feasible: 1}
+      - {generation: 1, best_bl: 0.3480451366016823, mean_feasible_bl: 0.22651405035721173, feasible: 6}
+      - {generation: 2, best_bl: 0.3480451366016823, mean_feasible_bl: 0.16552545243955893, feasible: 6}
+      - {generation: 3, best_bl: 0.43783259126396024, mean_feasible_bl: 0.208673541973603, feasible: 6}
+      - {generation: 4, best_bl: 0.43783259126396024, mean_feasible_bl: 0.19010696648555556, feasible: 6}
+      - {generation: 5, best_bl: 0.43783259126396024, mean_feasible_bl: 0.1984924109483882, feasible: 6}
