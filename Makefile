@@ -36,9 +36,14 @@ ws: $(STAMPS)/ws
 # scripts land in install/<pkg>/lib/<pkg>/, which is what `ros2 run` executes.
 # --symlink-install: the installed nodes run the source tree's code and read its config/ (robot.yaml,
 # gaits, arenas, params are symlinks into config/), so the venv tools and the nodes share one robot
-# description; a tree built before as plain copies is switched over (colcon undoes the copy install).
+# description; a tree built before as plain copies (its installed robot.yaml a file, not a link) is
+# removed and built anew: colcon's symlink install stops on the copied config files.
 # The Makefile is a prerequisite so that a changed build recipe rebuilds.
+INSTALLED_ROBOT := ros2_ws/install/oal_description/share/oal_description/config/robot.yaml
 $(STAMPS)/ws: $(STAMPS)/venv $(PKG_SRC) Makefile
+	@if [ -e $(INSTALLED_ROBOT) ] && [ ! -L $(INSTALLED_ROBOT) ]; then \
+	  echo "ros2_ws was built as plain copies: removing ros2_ws/build and ros2_ws/install to build it with links"; \
+	  rm -rf ros2_ws/build ros2_ws/install; fi
 	@mkdir -p ros2_ws/log
 	cd ros2_ws && flock ../$(STAMPS)/ws.lock $(BIN)/colcon --log-base log build --symlink-install --base-paths src > log/colcon-build.txt 2>&1 \
 	  || { tail -n 40 log/colcon-build.txt; exit 1; }
