@@ -30,5 +30,7 @@ def test_oal_demo_defaults_are_the_demo_config() -> None:
     demo_command.register(parser.add_subparsers())
     args = parser.parse_args(["demo"])
     cfg = DemoConfig()
-    assert (args.gait, args.arena, args.cycles, args.period, args.ramp, args.seed) == (
-        cfg.gait, cfg.arena, cfg.cycles, cfg.period_s, cfg.ramp_s, cfg.seed)
+    assert (args.gait, args.arena, args.cycles, args.period, args.seed) == (
+        cfg.gait, cfg.arena, cfg.cycles, cfg.period_s, cfg.seed)
+    # --ramp unset: the command gives the config's 1 s (half the period with --controller)
+    assert args.ramp is None and cfg.ramp_s == 1.0

@@ -82,7 +82,9 @@ def test_unknown_key_names_the_closest_valid_one():
     with pytest.raises(ParameterError) as err:
         NODE_PARAMETERS.check({"perod_s": 4.0})
     assert str(err.value) == "unknown parameter 'perod_s' for /gait_generator (did you mean 'period_s'?)"
-    with pytest.raises(ParameterError, match=r"'zzz' for /gait_generator \(known: amplitude_scale, cycles"):
+    with pytest.raises(ParameterError,
+                       match=r"'zzz' for /gait_generator \(known: allow_below_min_period, amplitude_scale, "
+                             r"cycles"):
         NODE_PARAMETERS.check({"zzz": 1})
 
 

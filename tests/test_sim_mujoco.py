@@ -15,6 +15,7 @@ from oal_description.arena import load_arena
 from oal_description.mjcf import MjcfError, MjcfOptions, robot_mjcf, servo
 from oal_description.robot import load_robot
 from oal_description.urdf import robot_urdf
+from oal_driver.bus import enforced_limits_rad
 from oal_gait.gaits.library import find_gait
 from oal_sim.engines import EngineError, check_engine, check_engine_args, run_trial
 from oal_sim.mujoco_world import MujocoWorld
@@ -29,13 +30,14 @@ def robot():
 @pytest.fixture(scope="module")
 def urdf(robot, tmp_path_factory):
     path = tmp_path_factory.mktemp("urdf") / "robot.urdf"
-    path.write_text(robot_urdf(robot))
+    path.write_text(robot_urdf(robot, enforced_limits_rad(robot)))
     return yourdfpy.URDF.load(str(path), load_meshes=False)
 
 
 @pytest.fixture(scope="module")
 def kinematic(robot):
-    return mujoco.MjModel.from_xml_string(robot_mjcf(robot, options=MjcfOptions(pitch_joints=True)))
+    return mujoco.MjModel.from_xml_string(robot_mjcf(
+        robot, options=MjcfOptions(pitch_joints=True), limits=enforced_limits_rad(robot)))
 
 
 def test_forward_kinematics_of_mjcf_and_urdf_agree(robot, urdf, kinematic):

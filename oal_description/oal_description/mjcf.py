@@ -22,13 +22,13 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from oal_description.arena import Arena
-from oal_description.robot import Robot
+from oal_description.robot import Joint, Robot
 from oal_description.urdf import AXIS_XYZ, _box_inertia, _num, _xyz, link_boxes
 
 #: collision bit of the link capsules and obstacles (the ground spheres meet the ground in explicit pairs)
@@ -126,13 +126,21 @@ def robot_mjcf(
     arena: Arena | None = None,
     options: MjcfOptions | None = None,
     ground_depth_m: np.ndarray | Sequence[float] | float = 2e-4,
+    limits: Mapping[str, tuple[float, float]] | None = None,
 ) -> str:
     """The MJCF (XML text) of the robot on the ground among the arena's posts and walls.
+
+    ``limits``: joint name -> (lower, upper) rad, what the driver enforces (as the URDF's:
+    ``oal_driver.bus.enforced_limits_rad``); None: robot.yaml's +-limit_rad.
 
     ``ground_depth_m``: how deep each ground sphere sits in the ground (one value, or one per sphere
     head to tail); its normal force follows from it (the engine calibrates it to the weight).
     """
     opts = options or MjcfOptions()
+
+    def joint_range(j: Joint) -> str:
+        lo, hi = (-j.limit_rad, j.limit_rad) if limits is None else limits[j.name]
+        return f"{_num(lo)} {_num(hi)}"
     opts.check()
     if robot.physics.mu_t != robot.physics.mu_n:
         raise MjcfError(
@@ -195,7 +203,7 @@ def robot_mjcf(
                     name=j.name,
                     type="hinge",
                     axis=AXIS_XYZ["yaw"],
-                    range=f"{_num(-j.limit_rad)} {_num(j.limit_rad)}",
+                    range=joint_range(j),
                     damping=_num(sv.damping_nm_s_per_rad),
                 )
             elif opts.pitch_joints:
@@ -205,7 +213,7 @@ def robot_mjcf(
                     name=j.name,
                     type="hinge",
                     axis=AXIS_XYZ["pitch"],
-                    range=f"{_num(-j.limit_rad)} {_num(j.limit_rad)}",
+                    range=joint_range(j),
                 )
         inertia = _box_inertia(box.mass, box.length, robot.width_m, robot.width_m)
         _el(
@@ -266,7 +274,7 @@ def robot_mjcf(
             joint=j.name,
             kp=_num(sv.kp_nm_per_rad),
             forcerange=f"{_num(-sv.torque_limit_nm)} {_num(sv.torque_limit_nm)}",
-            ctrlrange=f"{_num(-j.limit_rad)} {_num(j.limit_rad)}",
+            ctrlrange=joint_range(j),
         )
     ET.indent(root, space="  ")
     return ET.tostring(root, encoding="unicode") + "\n"

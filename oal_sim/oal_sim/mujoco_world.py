@@ -24,6 +24,7 @@ from oal_description.chain import world_frame_pose
 from oal_description.mjcf import MjcfOptions, link_of_body, robot_mjcf, servo
 from oal_description.robot import Robot
 from oal_description.urdf import link_boxes
+from oal_driver.bus import enforced_limits_rad
 from oal_sim.world import ShapeDrive, StepResult, TrialRecord, World, WorldError, WorldState
 
 
@@ -58,7 +59,8 @@ class MujocoWorld:
         self.frame = self.geometry.frame
         self.servo = servo(robot)
         self.calibration = self._calibrate()
-        self.xml = robot_mjcf(robot, arena, self.options, self.calibration.depth_m)
+        self.xml = robot_mjcf(robot, arena, self.options, self.calibration.depth_m,
+                              limits=enforced_limits_rad(robot))  # the URDF's: what the driver enforces
         self.model = mujoco.MjModel.from_xml_string(self.xml)
         self.data = mujoco.MjData(self.model)
         m = self.model
