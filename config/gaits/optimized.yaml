@@ -5,8 +5,7 @@
 library: optimized
 gaits:
 - name: head_contact_left_table
-  validity: {min_period_s: 16.0, table: config/gaits/validity.md, command: oal validity --write --jobs
-      2}
+  validity: {min_period_s: 16.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
   description: 'The paper''s lattice method: optimal lattice path for a left-hand post on link 1, 0.770
     BL by the paper''s first-order score (model: coulomb ground, theta_m 1.125 rad, 41^2 lattice). Open
     path closed by the straight return stroke, 101 samples uniform in arc length; scaled by 0.999888 so
@@ -140,8 +139,7 @@ gaits:
         worst, over the post''s centre 0 and +-2 mm from its place off the midline, of: centroid forward
         displacement per cycle (BL) - 10 x max(0, |turn| - 0.1 rad)', joint_limit_rad: 1.5708}
 - name: head_contact_right_table
-  validity: {min_period_s: 16.0, table: config/gaits/validity.md, command: oal validity --write --jobs
-      2}
+  validity: {min_period_s: 16.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
   description: 'The paper''s lattice method: optimal lattice path for a right-hand post on link 1, 0.770
     BL by the paper''s first-order score (model: coulomb ground, theta_m 1.125 rad, 41^2 lattice). Open
     path closed by the straight return stroke, 101 samples uniform in arc length; scaled by 0.999888 so
@@ -275,8 +273,7 @@ gaits:
         worst, over the post''s centre 0 and +-2 mm from its place off the midline, of: centroid forward
         displacement per cycle (BL) - 10 x max(0, |turn| - 0.1 rad)', joint_limit_rad: 1.5708}
 - name: head_contact_left_ellipse
-  validity: {min_period_s: 8.0, table: config/gaits/validity.md, command: oal validity --write --jobs
-      2}
+  validity: {min_period_s: 8.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
   description: 'Ellipse template fitted to the effective head-contact paths (> 0.1 BL) of both post sides:
     flatness 0.797, orientation 1.019 rad, clockwise like the paths. Same template for a left-hand post
     (the fit is shared by both sides).'
@@ -287,8 +284,7 @@ gaits:
   shape:
     template: {family: ellipse, amplitude: 1.0940143042760453, phi: 1.3453976231923783, theta: 1.0189375563609246}
 - name: head_contact_right_ellipse
-  validity: {min_period_s: 8.0, table: config/gaits/validity.md, command: oal validity --write --jobs
-      2}
+  validity: {min_period_s: 8.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
   description: 'Ellipse template fitted to the effective head-contact paths (> 0.1 BL) of both post sides:
     flatness 0.797, orientation 1.019 rad, clockwise like the paths. Same template for a right-hand post
     (the fit is shared by both sides).'
@@ -299,8 +295,7 @@ gaits:
   shape:
     template: {family: ellipse, amplitude: 1.0940143042760453, phi: 1.3453976231923783, theta: 1.0189375563609246}
 - name: refined_link1_left
-  validity: {min_period_s: 16.0, table: config/gaits/validity.md, command: oal validity --write --jobs
-      2}
+  validity: {min_period_s: 16.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
   description: 'Refined gait for a left-hand post met by link 1 at phase 0.908: predicted +0.264 BL forward,
     +0.104 BL lateral, turn -0.087 rad per cycle (contact 16% of the cycle). Fourier gait (3 harmonics)
     from Nelder-Mead from ellipse(phi=+0.000) at the joint limit.'
@@ -431,8 +426,7 @@ gaits:
         worst, over the post''s centre 0 and +-2 mm from its place off the midline, of: centroid forward
         displacement per cycle (BL) - 10 x max(0, |turn| - 0.1 rad)', joint_limit_rad: 1.5708}
 - name: refined_link1_right
-  validity: {min_period_s: 16.0, table: config/gaits/validity.md, command: oal validity --write --jobs
-      2}
+  validity: {min_period_s: 16.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
   description: 'Refined gait for a right-hand post met by link 1 at phase 0.908: predicted +0.264 BL forward,
     -0.104 BL lateral, turn +0.087 rad per cycle (contact 16% of the cycle). Fourier gait (3 harmonics)
     from Nelder-Mead from ellipse(phi=+0.000) at the joint limit, mirrored from the left-post gait.'
@@ -556,8 +550,7 @@ gaits:
     side: right
     model: *id001
 - name: refined_link2_left
-  validity: {min_period_s: 4.0, table: config/gaits/validity.md, command: oal validity --write --jobs
-      2}
+  validity: {min_period_s: 4.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
   description: 'Refined gait for a left-hand post met by link 2 at phase 0.283: predicted +0.166 BL forward,
     +0.127 BL lateral, turn +0.050 rad per cycle (contact 23% of the cycle). Fourier gait (3 harmonics)
     from Nelder-Mead from ellipse_phi45_theta126.'
@@ -681,8 +674,7 @@ gaits:
     side: left
     model: *id001
 - name: refined_link2_right
-  validity: {min_period_s: 4.0, table: config/gaits/validity.md, command: oal validity --write --jobs
-      2}
+  validity: {min_period_s: 4.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
   description: 'Refined gait for a right-hand post met by link 2 at phase 0.283: predicted +0.166 BL forward,
     -0.127 BL lateral, turn -0.050 rad per cycle (contact 23% of the cycle). Fourier gait (3 harmonics)
     from Nelder-Mead from ellipse_phi45_theta126, mirrored from the left-post gait.'
@@ -806,8 +798,7 @@ gaits:
     side: right
     model: *id001
 - name: refined_link3_left
-  validity: {min_period_s: 4.0, table: config/gaits/validity.md, command: oal validity --write --jobs
-      2}
+  validity: {min_period_s: 4.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
   description: 'Refined gait for a left-hand post met by link 3 at phase 0.743: predicted +0.183 BL forward,
     +0.012 BL lateral, turn +0.093 rad per cycle (contact 51% of the cycle). Fourier gait (3 harmonics)
     from Nelder-Mead from lattice optimum (paper''s method) closed into a cycle.'
@@ -931,8 +922,7 @@ gaits:
     side: left
     model: *id001
 - name: refined_link3_right
-  validity: {min_period_s: 4.0, table: config/gaits/validity.md, command: oal validity --write --jobs
-      2}
+  validity: {min_period_s: 4.0, table: config/gaits/validity.md, command: oal validity --write --jobs 2}
   description: 'Refined gait for a right-hand post met by link 3 at phase 0.743: predicted +0.183 BL forward,
     -0.012 BL lateral, turn -0.093 rad per cycle (contact 51% of the cycle). Fourier gait (3 harmonics)
     from Nelder-Mead from lattice optimum (paper''s method) closed into a cycle, mirrored from the left-post
