@@ -1,8 +1,11 @@
 """The task runner on Dask (oal_description/cluster.py): a local cluster gives the sequential run's
-results in input order, and a scheduler address that does not answer is one clear error."""
+results in input order, its workers are forked
+from this process (they start with its modules and state) with Dask's profiler off, and a scheduler
+address that does not answer is one clear error."""
 
 from __future__ import annotations
 
+import os
 import socket
 from functools import partial
 
@@ -10,6 +13,15 @@ import pytest
 
 from oal_description.cluster import ClusterError, map_ordered, runner
 from oal_sim.study import Settings, run_study, run_trial, trial_specs
+
+#: set in this process before the cluster starts; a forked worker has it, a spawned one would not
+_PARENT: dict[str, int] = {}
+
+
+def _worker_state(_: object) -> tuple[int | None, int, bool]:
+    import dask
+
+    return _PARENT.get("pid"), os.getppid(), bool(dask.config.get("distributed.worker.profile.enabled"))
 
 
 def _dead_address() -> str:
@@ -27,11 +39,15 @@ def test_dask_run_equals_the_sequential_run() -> None:
     settings = Settings(cycles=1, steps_per_cycle=16, jobs=1)
     fn = partial(run_trial, settings=settings)
     sequential = map_ordered(fn, specs, workers=1)
+    _PARENT["pid"] = os.getpid()
     with runner(2, label="test") as r:
         assert r.client is not None and r.workers == 2
         on_dask = map_ordered(fn, specs, pool=r, progress=False)
+        states = map_ordered(_worker_state, range(4), pool=r, progress=False)
     assert on_dask == sequential  # every number of every trial, in input order
     assert [(x["gait"], x["seed"]) for x in on_dask] == [(s.gait, s.seed) for s in specs]
+    # the workers are forked from this process (its modules and caches warm), without the profiler
+    assert all(s == (os.getpid(), os.getpid(), False) for s in states), states
 
 
 def test_a_scheduler_that_does_not_answer_is_one_clear_error() -> None:

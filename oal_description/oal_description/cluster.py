@@ -5,7 +5,9 @@ picklable top-level function and its inputs and gets the results in input order,
 sequential run. One worker and no scheduler: in this process, no cluster. More workers: a Dask
 ``LocalCluster`` on this machine (processes of one thread each). ``scheduler``: an existing Dask
 cluster (``dask scheduler`` / ``dask worker`` by hand, or dask-jobqueue on SLURM; docs/cluster.md).
-Dask is imported only when a cluster is used (the robot's nodes never import it).
+Dask is imported only when a cluster is used (the robot's nodes never import it). What a local
+cluster costs and why it is set up as it is (forked workers, quiet event loops):
+docs/cluster.md.
 """
 
 from __future__ import annotations
@@ -21,6 +23,23 @@ R = TypeVar("R")
 
 #: Seconds to wait for an existing scheduler to answer before giving up with one clear error.
 CONNECT_TIMEOUT_S = 5.0
+
+#: Dask settings of a local cluster's processes, for its lifetime (measured in docs/cluster.md):
+LOCAL_CLUSTER_CONFIG: dict[str, object] = {
+    # workers forked from this process: they start with its modules imported (numpy, scipy, the
+    # project) instead of a new interpreter importing everything again, which costs each worker
+    # about 2 s of CPU to start and 1 s to stop on these machines
+    "distributed.worker.multiprocessing-method": "fork",
+    # the statistical profiler samples the running task's stack every 10 ms for the dashboard
+    # (there is none here): each sample takes the GIL from the task
+    "distributed.worker.profile.enabled": False,
+    # every server (scheduler, each nanny, each worker) checks its event loop's health every 20 ms,
+    # samples its process's CPU and memory every 0.5 s, and each worker and nanny checks the
+    # worker's memory against its limit every 0.1 s; each wake-up takes the GIL from a task
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "2s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
 
 
 class ClusterError(ValueError):
@@ -49,7 +68,7 @@ class Runner:
     def map(
         self, fn: Callable[[T], R], items: Sequence[T], *, label: str = "tasks", progress: bool | None = None
     ) -> list[R]:
-        """``[fn(x) for x in items]`` in input order (one Dask task per item: costs differ 10x)."""
+        """``[fn(x) for x in items]`` in input order (one Dask task per item: costs differ 4x)."""
         items = list(items)
         bar = _bar(len(items), label, _show_progress(progress))
         try:
@@ -115,22 +134,30 @@ def runner(
         finally:
             client.close()
         return
-    cluster = LocalCluster(
-        n_workers=workers,
-        threads_per_worker=1,
-        processes=True,
-        host="127.0.0.1",
-        dashboard_address="127.0.0.1:0",  # its HTTP routes on an ephemeral port (no bokeh: no dashboard)
-        silence_logs=logging.ERROR,
-    )
-    try:
-        client = Client(cluster, set_as_default=False)
+    import multiprocessing
+
+    import dask
+
+    config = dict(LOCAL_CLUSTER_CONFIG)
+    if "fork" not in multiprocessing.get_all_start_methods():  # not a POSIX system: Dask's default
+        config.pop("distributed.worker.multiprocessing-method")
+    with dask.config.set(config):  # the scheduler and nannies read it as they run
+        cluster = LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address="127.0.0.1:0",  # its HTTP routes on an ephemeral port (no bokeh: no dashboard)
+            silence_logs=logging.ERROR,
+        )
         try:
-            yield Runner(client, workers, f"local cluster of {workers} workers")
+            client = Client(cluster, set_as_default=False)
+            try:
+                yield Runner(client, workers, f"local cluster of {workers} workers")
+            finally:
+                client.close()
         finally:
-            client.close()
-    finally:
-        cluster.close()
+            cluster.close()
 
 
 def map_ordered(
