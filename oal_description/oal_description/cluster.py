@@ -27,8 +27,8 @@ CONNECT_TIMEOUT_S = 5.0
 #: Dask settings of a local cluster's processes, for its lifetime (measured in docs/cluster.md):
 LOCAL_CLUSTER_CONFIG: dict[str, object] = {
     # workers forked from this process: they start with its modules imported (numpy, scipy, the
-    # project) instead of a new interpreter importing everything again, which costs each worker
-    # about 2 s of CPU to start and 1 s to stop on these machines
+    # project) instead of a new interpreter importing everything again: 0.2 s to start and 0.1 s to
+    # stop instead of 3.8 s and 1.9 s (2 workers on 2 busy cores)
     "distributed.worker.multiprocessing-method": "fork",
     # the statistical profiler samples the running task's stack every 10 ms for the dashboard
     # (there is none here): each sample takes the GIL from the task
