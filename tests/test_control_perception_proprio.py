@@ -100,3 +100,58 @@ def test_the_position_lag_reads_through_the_servo_law() -> None:
                                      -1.5, 0.0, -1.5], atol=2e-3)
     with pytest.raises(ProprioError, match="punch_nm must be finite and >= 0"):
         pp.set_compliance(1.5, tick, 32 * tick, punch_nm=-1.0)
+
+
+def test_a_force_signature_is_the_derivative_of_an_independent_balance() -> None:
+    # the torque change per newton along a link's normal (or the head tip's axis) against central differences
+    # of a balance solved here by scipy element by element: W(xi) + F = 0, then each joint's tail-side moments
+    from scipy.optimize import fsolve
+
+    from oal_gait.mechanics.rft import CoulombFriction
+
+    ground = CoulombFriction(ROBOT.physics.mu_t, ROBOT.physics.mu_n, 0.01)  # the smoothing of the signature
+    st = GroundStatics(ROBOT, ground=ground)
+    r = np.array([0.5, -0.4, 0.3, 0.1, -0.3, 0.4])
+    rd = np.array([0.3, 0.4, -0.2, 0.5, 0.1, -0.3])
+    links, offs = np.array([0, 2, 5, 0]), np.array([-0.02, 0.01, 0.03, 0.06])
+    axial = np.array([0, 0, 0, 1], bool)
+    free, sig = st.free_and_signatures(r, rd, links, offs, axial)
+    sh = st.shape(r, rd)
+    w = st.weight_per_m
+
+    def element_forces(xi: np.ndarray) -> np.ndarray:
+        out = np.zeros_like(sh.p)
+        for e in range(sh.p.shape[0]):
+            v = sh.vs[e] + xi[:2] + xi[2] * np.array([-sh.p[e, 1], sh.p[e, 0]])
+            c, s = sh.ax[e]
+            local = ground.force(np.array([c * v[0] + s * v[1], c * v[1] - s * v[0]]), sh.length[e]) * w
+            out[e] = [c * local[0] - s * local[1], s * local[0] + c * local[1]]
+        return out
+
+    def torques(point: np.ndarray, force: np.ndarray, link: int) -> np.ndarray:
+        def wrench(xi: np.ndarray) -> np.ndarray:
+            f = element_forces(xi)
+            return np.array([f[:, 0].sum() + force[0], f[:, 1].sum() + force[1],
+                             np.sum(sh.p[:, 0] * f[:, 1] - sh.p[:, 1] * f[:, 0])
+                             + point[0] * force[1] - point[1] * force[0]])
+
+        xi = fsolve(wrench, np.zeros(3), xtol=1e-13)
+        f = element_forces(xi)
+        tau = np.zeros(6)
+        for j in range(6):
+            rel = sh.p[sh.tail[j]] - sh.joints[j]
+            m = np.sum(rel[:, 0] * f[sh.tail[j], 1] - rel[:, 1] * f[sh.tail[j], 0])
+            if link > j:
+                m += (point[0] - sh.joints[j, 0]) * force[1] - (point[1] - sh.joints[j, 1]) * force[0]
+            tau[j] = -m
+        return tau
+
+    np.testing.assert_allclose(free, torques(np.zeros(2), np.zeros(2), 0), atol=1e-9)
+    h = 1e-3
+    for p in range(links.size):
+        u = sh.link_axis[links[p]]
+        d = u if axial[p] else np.array([-u[1], u[0]])
+        point = sh.link_mid[links[p]] + offs[p] * u
+        fd = (torques(point, h * d, int(links[p])) - torques(point, -h * d, int(links[p]))) / (2 * h)
+        np.testing.assert_allclose(sig[p], fd, atol=2e-5)
+        assert np.max(np.abs(sig[p])) > 0.01  # a newton moves the torques by more than the tolerance

@@ -61,6 +61,7 @@ class Event:
     t0: float
     t1: float
     peak_n: float = 0.0  # the largest force of the contact (N)
+    axial: float = 0.0  # |cos| of the post normal to the link axis at the start (1: a post ahead of the tip)
 
 
 @dataclass(frozen=True)
@@ -96,30 +97,34 @@ def _side(u: np.ndarray, point: np.ndarray, centre: np.ndarray) -> int:
 
 def true_events(rec: TrialRecord, posts: np.ndarray, merge_gap_s: float = MERGE_GAP_S) -> list[Event]:
     """The World's post contacts carrying force, as events per (link, side); step k is dated rec.t[k + 1]."""
-    runs: dict[tuple[int, int], list[tuple[float, float]]] = {}
+    runs: dict[tuple[int, int], list[tuple[float, float, float]]] = {}
     for k, c in enumerate(rec.contacts):
         t = float(rec.t[k + 1])
-        keys: dict[tuple[int, int], float] = {}
+        keys: dict[tuple[int, int], tuple[float, float]] = {}
         for link1, kind, ob, pt, f in zip(c["link"], c["kind"], c["obstacle"], c["point"], c["force"],
                                           strict=True):
             if int(kind) != POST:
                 continue
             li = int(link1) - 1
             h = rec.links[k, li, 2]
-            key = (li, _side(np.array([math.cos(h), math.sin(h)]), np.asarray(pt), posts[int(ob)]))
-            keys[key] = keys.get(key, 0.0) + float(f)
-        for key, f in keys.items():
-            runs.setdefault(key, []).append((t, f))
+            u = np.array([math.cos(h), math.sin(h)])
+            normal = np.asarray(pt) - posts[int(ob)]
+            axial = abs(float(normal @ u)) / max(float(np.linalg.norm(normal)), 1e-12)
+            key = (li, _side(u, np.asarray(pt), posts[int(ob)]))
+            f0, a0 = keys.get(key, (0.0, 0.0))
+            keys[key] = (f0 + float(f), max(a0, axial))
+        for key, (f, a) in keys.items():
+            runs.setdefault(key, []).append((t, f, a))
     events = []
     for (li, side), samples in runs.items():
         start = prev = samples[0][0]
-        peak = 0.0
-        for t, f in samples:
+        peak, axial = 0.0, samples[0][2]
+        for t, f, a in samples:
             if t - prev > merge_gap_s + 1e-9:
-                events.append(Event(li, side, start, prev, peak))
-                start, peak = t, 0.0
+                events.append(Event(li, side, start, prev, peak, axial))
+                start, peak, axial = t, 0.0, a
             prev, peak = t, max(peak, f)
-        events.append(Event(li, side, start, prev, peak))
+        events.append(Event(li, side, start, prev, peak, axial))
     return sorted(events, key=lambda e: (e.t0, e.link))
 
 
@@ -205,7 +210,7 @@ def feed_proprio(robot: Robot, proprio: ProprioPerception, loads: LoadRegisterMo
 def replay(trace: Sequence[tuple[float, str, Evidence | None]], settings: ProprioSettings) -> list[Percept]:
     """The percepts ProprioPerception would give with other decision settings, from recorded evidence
     (the evidence's own figures -- noise, floor, points -- stay those of the run)."""
-    tracker = ContactTracker(settings.confirm, settings.window)
+    tracker = ContactTracker(settings.confirm, settings.window, settings.gain)
     out = []
     for t, kind, ev in trace:
         if kind == "reset":
@@ -259,6 +264,20 @@ def isolated(e: Event, events: Sequence[Event], window_s: float = WINDOW_S) -> b
     return not any(o is not e and o.t0 <= e.t0 + window_s and o.t1 >= e.t0 for o in events)
 
 
+#: A contact whose post normal is within 25 degrees of the link axis is frontal (a post ahead of the head
+#: tip): its side is the sign of a lateral force under a tenth of the whole, which the torques hardly carry.
+FRONTAL_AXIAL = 0.9
+#: The weakest and the shortest contact counted as clean (N, s): below them a contact is a tap.
+CLEAN_PEAK_N = 0.5
+CLEAN_DURATION_S = 0.05
+
+
+def clean(e: Event, events: Sequence[Event], window_s: float = WINDOW_S) -> bool:
+    """A contact the torques can attribute: isolated, not frontal, CLEAN_PEAK_N for CLEAN_DURATION_S."""
+    return (isolated(e, events, window_s) and e.axial <= FRONTAL_AXIAL and e.peak_n >= CLEAN_PEAK_N
+            and e.t1 - e.t0 >= CLEAN_DURATION_S)
+
+
 def _rate(lat: Sequence[float | None]) -> float | None:
     return sum(x is not None for x in lat) / len(lat) if lat else None
 
@@ -281,6 +300,8 @@ def summarize(results: Sequence[CaseResult], links: Sequence[int] = LINKS_OF_INT
                    if e.link in links]
             alone = [x for r in rows for e, x in zip(r.events, r.latency.get(src, []), strict=True)
                      if e.link in links and isolated(e, r.events)]
+            tidy = [x for r in rows for e, x in zip(r.events, r.latency.get(src, []), strict=True)
+                    if e.link in links and clean(e, r.events)]
             lat_all = [x for r in rows for x in r.latency.get(src, [])]
             hits = sorted(x for x in lat if x is not None)
             fa = sum(r.false_alarms.get(src, 0) for r in rows)
@@ -291,6 +312,10 @@ def summarize(results: Sequence[CaseResult], links: Sequence[int] = LINKS_OF_INT
                 "detection_rate_all_links": _rate(lat_all),
                 "events_isolated": len(alone),
                 "detection_rate_isolated": _rate(alone),
+                "events_clean": len(tidy),
+                "detection_rate_clean": _rate(tidy),
+                "events_frontal": sum(e.link in links and e.axial > FRONTAL_AXIAL
+                                      for r in rows for e in r.events),
                 "events_all_links": len(lat_all),
                 "latency_median_s": float(np.median(hits)) if hits else None,
                 "latency_p90_s": float(np.percentile(hits, 90)) if hits else None,

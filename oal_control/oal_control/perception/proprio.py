@@ -14,11 +14,11 @@ docs/perception.md.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
-from oal_control.perception.statics import GroundStatics, Shape
+from oal_control.perception.statics import GroundStatics
 from oal_control.perception.types import Percept, SensedContact
 from oal_description.robot import Robot
 
@@ -35,27 +35,35 @@ class ProprioSettings:
     """Noise figures and thresholds of proprioceptive contact sensing (SI; docs/perception.md)."""
 
     load_sd_nm: float = 0.0136  # present load: noise 8, offset 4 units of 1.5/1023 N m (servo_load.yaml)
+    dead_band_nm: float = 0.0235  # present load: 16 units of 1.5/1023 N m read 0 (servo_load.yaml)
+    saturated: float = 0.97  # a joint at this fraction of the torque limit is saturated
     model_sd_nm: float = 0.01  # quasi-static free-ground prediction error (measured: docs/perception.md)
-    chi2_free: float = 40.0  # sum over joints of (residual / sd)^2 beyond which free ground is rejected
+    chi2_free: float = 30.0  # sum over joints of (residual / sd)^2 beyond which free ground is rejected
     chi2_floor: float | None = None  # hypotheses computed above this (default chi2_free; lower for replays)
-    explained: float = 0.3  # a hypothesis must leave at most this fraction of the free residual
+    explained: float = 0.15  # a hypothesis must leave at most this fraction of the free residual
+    fit_chi2: float = 200.0  # ... and fit the torques to this chi-square (a worse fit: posts unexplained)
+    distinct: float = 3.0  # the best single post must beat any on another link or side by this chi-square
     min_force_n: float = 0.3  # the smallest post force believed (N)
     confirm: int = 3  # updates of the last ``window`` a contact must be in before it is reported
     window: int = 4
+    gain: float | None = None  # or once the chi-square gained over free ground sums to this in the window
     second_post: float = 0.5  # a second post must cut the best single-post chi-square by this factor
     pair_candidates: int = 6  # more posts are sought among this many best single-post points
     max_posts: int = 1  # the most posts a hypothesis holds (more: more detections, more false alarms)
     stale_s: float = 0.25  # joint states older than this: valid=False
     min_rate_rad_s: float = 0.05  # commanded shape speed below which torques carry no contact information
-    points_per_link: int = 3  # contact points tried along each link
+    points_per_link: int = 5  # contact points tried along each link
 
     def __post_init__(self) -> None:
-        for name in ("load_sd_nm", "model_sd_nm", "chi2_free", "chi2_floor", "explained", "min_force_n",
-                     "stale_s", "min_rate_rad_s", "second_post"):
+        for name in ("load_sd_nm", "dead_band_nm", "saturated", "model_sd_nm", "chi2_free", "chi2_floor",
+                     "explained", "fit_chi2", "distinct", "min_force_n", "stale_s", "min_rate_rad_s",
+                     "second_post", "gain"):
             v = getattr(self, name)
-            if v is None and name == "chi2_floor":
+            if v is None and name in ("chi2_floor", "gain"):
                 continue
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
+            unbounded = name == "fit_chi2" and v == math.inf  # no bound on the fit
+            if isinstance(v, bool) or not isinstance(v, int | float) or not (math.isfinite(v) or unbounded) \
+                    or v < 0:
                 raise ProprioError(f"proprio settings: {name} must be a finite number >= 0, got {v!r}")
         for name in ("confirm", "window", "points_per_link", "pair_candidates", "max_posts"):
             v = getattr(self, name)
@@ -76,6 +84,11 @@ class Hypothesis:
     chi2: float  # of this hypothesis
     force_n: tuple[float, ...]  # each post's force along its link's left normal
     points: tuple[int, ...] = ()  # indices of the candidate points held (ProprioPerception's grid)
+    magnitude_n: tuple[float, ...] = ()  # each post's whole force (N; at the head tip with its axial part)
+
+    def weakest_n(self) -> float:
+        """The smallest post force of the hypothesis (N)."""
+        return min(self.magnitude_n or tuple(abs(f) for f in self.force_n))
 
 
 @dataclass(frozen=True)
@@ -84,11 +97,14 @@ class Evidence:
 
     chi2_free: float
     best: tuple[Hypothesis, ...] = ()
+    runner_up: float = math.inf  # chi-square of the best single post on another link or side than best[0]
 
 
 NO_CONTACT: tuple[int, ...] = ()
 #: Twice the chi-square expected of noise alone on the six joints: a fit this good needs no more posts.
 NOISE_CHI2 = 12.0
+#: A saturated joint's torque is only known to exceed the limit: its variance is this many times larger.
+SATURATED_VAR_FACTOR = 100.0
 
 
 def decide(ev: Evidence, s: ProprioSettings) -> Hypothesis:
@@ -99,37 +115,45 @@ def decide(ev: Evidence, s: ProprioSettings) -> Hypothesis:
     if ev.chi2_free <= s.chi2_free or not ev.best:
         return none
     best = ev.best[0]
+    if ev.runner_up - best.chi2 < s.distinct:  # another link or side explains it about as well
+        return none
     for more in ev.best[1: s.max_posts]:
         if more.chi2 >= s.second_post * best.chi2:
             break
         best = more
-    if best.chi2 > s.explained * ev.chi2_free or min(abs(f) for f in best.force_n) < s.min_force_n:
+    if best.chi2 > min(s.explained * ev.chi2_free, s.fit_chi2) or best.weakest_n() < s.min_force_n:
         return none
     return best
 
 
 class ContactTracker:
-    """Reports a (link, side) once it is in ``confirm`` of the last ``window`` decided hypotheses and keeps
-    it while it is in any of them (hysteresis against a hypothesis flickering between updates)."""
+    """Reports a (link, side) once it is in ``confirm`` of the last ``window`` decided hypotheses, or once
+    the chi-square those hypotheses gained over free ground adds up to ``gain`` within the window (a
+    windowed likelihood-ratio test: one firm update or several weak ones), and keeps it while it is in any
+    of them (hysteresis against a hypothesis flickering between updates)."""
 
-    def __init__(self, confirm: int, window: int) -> None:
-        self.confirm, self.window = confirm, window
-        self._history: list[set[tuple[int, int]]] = []
+    def __init__(self, confirm: int, window: int, gain: float | None = None) -> None:
+        self.confirm, self.window, self.gain = confirm, window, gain
+        self._history: list[tuple[set[tuple[int, int]], float]] = []
         self.reported: dict[tuple[int, int], SensedContact] = {}
 
     def reset(self) -> None:
         self._history, self.reported = [], {}
 
     def update(self, t: float, hyp: Hypothesis) -> tuple[SensedContact, ...]:
-        self._history.append(set(zip(hyp.links, hyp.sides, strict=True)))
+        keys = set(zip(hyp.links, hyp.sides, strict=True))
+        self._history.append((keys, hyp.chi2_free - hyp.chi2 if keys else 0.0))
         del self._history[: -self.window]
         counts: dict[tuple[int, int], int] = {}
-        for keys in self._history:
-            for k in keys:
+        gains: dict[tuple[int, int], float] = {}
+        for ks, g in self._history:
+            for k in ks:
                 counts[k] = counts.get(k, 0) + 1
+                gains[k] = gains.get(k, 0.0) + g
         kept = {k: c for k, c in self.reported.items() if counts.get(k, 0) > 0}
         for k, n in counts.items():
-            if n >= self.confirm and k not in kept:
+            firm = self.gain is not None and gains[k] >= self.gain
+            if (n >= self.confirm or firm) and k not in kept:
                 kept[k] = SensedContact(link=k[0], side=k[1], post=None, t=t)
         self.reported = kept
         return self.contacts
@@ -157,11 +181,15 @@ class ProprioPerception:
         ll = self.statics.chain.link_lengths
         k = self.settings.points_per_link
         frac = 0.5 - (np.arange(k) + 0.5) / k  # contact points evenly along each link
-        self._links = np.repeat(np.arange(ll.size), k)
-        self._var = self.settings.load_sd_nm ** 2 + self.settings.model_sd_nm ** 2
-        self._points = (ll[:, None] * frac[None, :]).reshape(-1)
+        # candidate points: k along each link's side (a force along its normal), then the head tip, where a
+        # post ahead pushes along the axis as well (one more signature column, the tip's axial force)
+        self._links = np.concatenate([np.repeat(np.arange(ll.size), k), [0, 0]])
+        self._points = np.concatenate([(ll[:, None] * frac[None, :]).reshape(-1), [0.5 * ll[0]] * 2])
+        self._axial = np.zeros(self._links.size, dtype=bool)
+        self._axial[-1] = True
+        self._tip = self._links.size - 2  # the tip's point; its axial column is self._tip + 1
         self._prev: tuple[float, np.ndarray] | None = None
-        self.tracker = ContactTracker(self.settings.confirm, self.settings.window)
+        self.tracker = ContactTracker(self.settings.confirm, self.settings.window, self.settings.gain)
         self.last: Hypothesis | None = None
         self.last_evidence: Evidence | None = None
         self.last_kind = "reset"  # what the last update did: "reset" | "keep" | "evidence" (for replays)
@@ -207,11 +235,17 @@ class ProprioPerception:
         out: np.ndarray = np.sign(e) * mag
         return out
 
-    def measured_torque(self, commanded: np.ndarray, position: np.ndarray, load: np.ndarray) -> np.ndarray:
-        """Load and position lag fused by inverse variance (the lag's: a tick through the slope)."""
+    def _lag_var(self) -> float:
+        """Variance of the lag torque: goal and present position each quantised to a tick, times the slope."""
         gain = (self.tau_limit_nm - self.punch_nm) / self.slope_rad if self.slope_rad > 0 else 0.0
-        var_lag = (gain * RAD_PER_TICK) ** 2 / 6.0  # goal and present position each quantised to a tick
-        var_load = self.settings.load_sd_nm ** 2
+        return float((gain * RAD_PER_TICK) ** 2 / 6.0)
+
+    def measured_torque(self, commanded: np.ndarray, position: np.ndarray, load: np.ndarray) -> np.ndarray:
+        """Load and position lag fused by inverse variance (the lag's: a tick through the slope; a reading
+        of 0 is a dead-band reading, uniform within the band)."""
+        var_lag = self._lag_var()
+        s = self.settings
+        var_load = np.where(load == 0.0, s.dead_band_nm ** 2 / 3.0, s.load_sd_nm ** 2)
         if var_lag <= 0:
             return load
         lag = self.lag_torque(commanded, position)
@@ -250,55 +284,99 @@ class ProprioPerception:
         self.tracker.update(t, hyp)
         return self._percept(t, valid=True)
 
-    def _fit(self, pos: np.ndarray, rate: np.ndarray, tau: np.ndarray, sh: Shape, sets: list[tuple[int, ...]]
-             ) -> Hypothesis | None:
-        """The best of hypotheses with posts at the candidate points ``sets`` (each a tuple of indices into
-        the points along the links), or None if none converges with every post believable."""
-        s = self.settings
-        lim = self.tau_limit_nm
-        idx = np.array(sets)
-        held = self.statics.held(pos, rate, self._links[idx], self._points[idx], shape=sh)
-        chi = np.sum((tau[None, :] - np.clip(held.torque_nm, -lim, lim)) ** 2, axis=1) / self._var
-        ok = held.converged & np.all(np.abs(held.force_n) >= s.min_force_n, axis=1)
-        if not np.any(ok):
-            return None
-        j = int(np.argmin(np.where(ok, chi, np.inf)))
-        return Hypothesis(tuple(int(x) for x in held.links[j]), tuple(int(x) for x in held.side[j]), 0.0,
-                          float(chi[j]), tuple(float(x) for x in held.force_n[j]), sets[j])
-
     def evidence(self, pos: np.ndarray, rate: np.ndarray, tau: np.ndarray) -> Evidence:
-        """Chi-squares of free ground and of the best hypotheses with 1 .. ``max_posts`` posts: every point
-        for one post, then each best set grown by one of the ``pair_candidates`` best single points on
-        another link (greedy)."""
+        """Chi-squares of free ground and of the best hypotheses with 1 .. ``max_posts`` posts. The post
+        force enters linearly through each candidate point's signature (statics.free_and_signatures: the
+        torques per newton along the link's left normal; at the head tip also along the axis), so a
+        hypothesis is a weighted least-squares fit of the free-ground residual: every point alone, then
+        each best set grown by one of the ``pair_candidates`` best single points on another link (all pairs
+        first). Saturated joints (the torque limit) and dead-band readings weigh less: their torque is
+        known only to a bound."""
         s = self.settings
-        st = self.statics
-        sh = st.shape(pos, rate)
-        free = np.clip(st.free(pos, rate), -self.tau_limit_nm, self.tau_limit_nm)
-        chi0 = float(np.sum((tau - free) ** 2) / self._var)
+        free, sig = self.statics.free_and_signatures(pos, rate, self._links, self._points, self._axial)
+        lim = self.tau_limit_nm
+        resid = tau - np.clip(free, -lim, lim)
+        w = 1.0 / self._joint_var(tau)
+        chi0 = float(np.sum(w * resid ** 2))
         if chi0 <= (s.chi2_free if s.chi2_floor is None else s.chi2_floor):
             return Evidence(chi0)
-        lim = self.tau_limit_nm
-        one = st.held(pos, rate, self._links[:, None], self._points[:, None], shape=sh)
-        chi1 = np.sum((tau[None, :] - np.clip(one.torque_nm, -lim, lim)) ** 2, axis=1) / self._var
-        ok1 = one.converged & (np.abs(one.force_n[:, 0]) >= s.min_force_n)
-        if not np.any(ok1):
+        n_side = self._tip
+        g = sig[:n_side]
+        gw = g * w[None, :]
+        gg = np.sum(gw * g, axis=1)  # (P,) g' W g
+        ge = gw @ resid  # (P,) g' W e
+        ok = gg > 1e-12
+        force = np.where(ok, ge / np.where(ok, gg, 1.0), 0.0)
+        chi1 = np.where(ok & (np.abs(force) >= s.min_force_n), chi0 - force * ge, np.inf)
+        singles = [self._hypothesis(chi0, float(chi1[i]), (i,), (float(force[i]),)) for i in range(n_side)]
+        tip = self._fit_sets([(self._tip,)], sig, w, resid, chi0)
+        chis = np.append(chi1, np.inf if tip is None else tip.chi2)
+        if tip is not None:
+            singles.append(tip)
+        i = int(np.argmin(chis))
+        if not np.isfinite(chis[i]):
             return Evidence(chi0)
-        chi1 = np.where(ok1, chi1, np.inf)
-        i = int(np.argmin(chi1))
-        best = [Hypothesis((int(self._links[i]),), (int(one.side[i, 0]),), chi0, float(chi1[i]),
-                           (float(one.force_n[i, 0]),), (i,))]
-        top = [j for j in np.argsort(chi1)[: s.pair_candidates].tolist() if np.isfinite(chi1[j])]
+        best = [singles[i]]
+        # the runner-up: the best single post on another link, or on the other side of the same link (the
+        # head tip's fit, whose side rests on a small lateral part, does not contest a side of the head link)
+        rival = [h.chi2 for n, h in enumerate(singles) if h.links != best[0].links
+                 or (h.sides != best[0].sides and self._tip not in (n, i))]
+        runner_up = min(rival, default=math.inf)
+        top = [int(j) for j in np.argsort(chis)[: s.pair_candidates] if np.isfinite(chis[j])]
         while len(best) < s.max_posts and best[-1].chi2 > NOISE_CHI2:  # not yet explained to the noise
-            sets: list[tuple[int, ...]]
-            if len(best) == 1:  # pairs among the best single points
+            held = best[-1].points
+            sets = [(*held, c) for c in top if int(self._links[c]) not in {int(self._links[h]) for h in held}]
+            if len(best) == 1:  # every pair among the best single points, not only those with the best
                 sets = [(a, b) for n, a in enumerate(top) for b in top[n + 1:]
                         if self._links[a] != self._links[b]]
-            else:  # the best set and one more point on a link it does not hold
-                held = best[-1].points
-                sets = [(*held, c) for c in top if self._links[c] not in {self._links[h] for h in held}]
-            nxt = self._fit(pos, rate, tau, sh, sets) if sets else None
-            if nxt is None:
+            fit = self._fit_sets(sets, sig, w, resid, chi0)
+            if fit is None:
                 break
-            best.append(replace(nxt, chi2_free=chi0))
-        return Evidence(chi0, tuple(best))
+            best.append(fit)
+        return Evidence(chi0, tuple(best), runner_up)
 
+    def _joint_var(self, tau: np.ndarray) -> np.ndarray:
+        """Per joint variance of the measured torque against the model: the fused reading's (a dead-band
+        reading is uniform within the band), the model's, and a saturated joint's (known only to exceed)."""
+        s = self.settings
+        var_load = np.where(tau == 0.0, s.dead_band_nm ** 2 / 3.0, s.load_sd_nm ** 2)
+        var_lag = self._lag_var()
+        var = var_load if var_lag <= 0 else 1.0 / (1.0 / var_load + 1.0 / var_lag)
+        out: np.ndarray = var + s.model_sd_nm ** 2
+        saturated = np.abs(tau) >= s.saturated * self.tau_limit_nm
+        out = np.where(saturated, out * SATURATED_VAR_FACTOR, out)
+        return out
+
+    def _hypothesis(self, chi0: float, chi2: float, points: tuple[int, ...], force: tuple[float, ...],
+                    magnitude: tuple[float, ...] = ()) -> Hypothesis:
+        links = tuple(int(self._links[p]) for p in points)
+        sides = tuple(1 if f < 0.0 else -1 for f in force)  # a force to the right: the post on the left
+        return Hypothesis(links, sides, chi0, chi2, force, points, magnitude or tuple(abs(f) for f in force))
+
+    def _fit_sets(self, sets: list[tuple[int, ...]], sig: np.ndarray, w: np.ndarray, resid: np.ndarray,
+                  chi0: float) -> Hypothesis | None:
+        """The best weighted least-squares fit of the residual by the signatures of each set of points (the
+        head tip with its axial column), or None when no set has every post at least ``min_force_n`` and
+        every tip force pushing the head back."""
+        if not sets:
+            return None
+        tip = self._tip
+        cols = [(*pts, tip + 1) if tip in pts else pts for pts in sets]
+        best: Hypothesis | None = None
+        for m in sorted({len(c) for c in cols}):  # one batched solve per number of columns
+            group = [(pts, c) for pts, c in zip(sets, cols, strict=True) if len(c) == m]
+            idx = np.array([c for _, c in group])  # (B, m)
+            g = sig[idx]  # (B, m, J)
+            a = np.einsum("bmj,j,bkj->bmk", g, w, g) + 1e-12 * np.eye(m)[None]
+            rhs = np.einsum("bmj,j,j->bm", g, w, resid)
+            force = np.linalg.solve(a, rhs[..., None])[..., 0]
+            chi = chi0 - np.sum(force * rhs, axis=1)
+            for b, (pts, c) in enumerate(group):
+                f = dict(zip(c, force[b].tolist(), strict=True))
+                if tip in pts and f[tip + 1] > 0.0:  # a post ahead pushes the head back, never forward
+                    continue
+                mags = [math.hypot(f[p], f[tip + 1]) if p == tip else abs(f[p]) for p in pts]
+                if min(mags) < self.settings.min_force_n or (best is not None and chi[b] >= best.chi2):
+                    continue
+                best = self._hypothesis(chi0, float(chi[b]), pts, tuple(f[p] for p in pts), tuple(mags))
+        return best

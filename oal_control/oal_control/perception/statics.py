@@ -223,6 +223,58 @@ class GroundStatics:
         out: np.ndarray = np.linalg.solve(a, rhs)[None]
         return out
 
+    def free_and_signatures(self, r: np.ndarray, rdot: np.ndarray, links: np.ndarray, offsets_m: np.ndarray,
+                            axial: np.ndarray | None = None, eps_m_s: float = SMOOTH_EPS_M_S
+                            ) -> tuple[np.ndarray, np.ndarray]:
+        """Free-ground torques (J,) of shape r changing at rdot, and the torque change (P, J) per newton of a
+        force along the left normal of link ``links[p]`` (along its axis, toward the head, where
+        ``axial[p]``) at ``offsets_m[p]`` (m from its midpoint, + toward the head): the force's own moment
+        about the joints head-ward of it plus the change of the ground forces as the body velocity
+        re-balances (dW/dxi, the friction law smoothed at ``eps_m_s``; linear in the force)."""
+        sh = self.shape(r, rdot)
+        xi, _, f, _ = self._solve(sh, np.zeros((1, 0, 3)), np.zeros((1, 0)), self._start(sh))
+        free: np.ndarray = self._torques(sh, f, None, None, None)[0]
+        x = xi[0]
+        gr = self.ground
+        if isinstance(gr, CoulombFriction) and gr.eps < eps_m_s:
+            gr = CoulombFriction(gr.mu_t, gr.mu_n, eps_m_s)
+        px, py = sh.p[:, 0], sh.p[:, 1]
+        c, s = sh.ax[:, 0], sh.ax[:, 1]
+        vx = sh.vs[:, 0] + x[0] - x[2] * py
+        vy = sh.vs[:, 1] + x[1] + x[2] * px
+        vt, vn = c * vx + s * vy, c * vy - s * vx
+        comps = gr.force_components(vt, vn, sh.length, True)
+        a, b, cc, dd = (np.broadcast_to(q, vt.shape) * self.weight_per_m for q in comps[2:])
+        # df/dv in world axes, R J R^T (as _forces), then df/dxi through dv/dxi = [[1, 0, -py], [0, 1, px]]
+        j00 = c * c * a - c * s * (b + cc) + s * s * dd
+        j01 = c * s * a + c * c * b - s * s * cc - c * s * dd
+        j10 = c * s * a - s * s * b + c * c * cc - c * s * dd
+        j11 = s * s * a + c * s * (b + cc) + c * c * dd
+        dfx = np.stack([j00, j01, -j00 * py + j01 * px], axis=-1)  # (E, 3)
+        dfy = np.stack([j10, j11, -j10 * py + j11 * px], axis=-1)
+        dm = px[:, None] * dfy - py[:, None] * dfx
+        dw = np.stack([dfx.sum(0), dfy.sum(0), dm.sum(0)])  # (3, 3) dW/dxi
+        jx, jy = sh.joints[:, 0], sh.joints[:, 1]
+        tail = sh.tail.astype(float)  # (J, E)
+        dmj = tail @ dm - jx[:, None] * (tail @ dfy) + jy[:, None] * (tail @ dfx)  # (J, 3) d moment / d xi
+        lk = np.asarray(links, dtype=int).reshape(-1)
+        offs = np.broadcast_to(np.asarray(offsets_m, dtype=float), lk.shape)
+        u = sh.link_axis[lk]
+        n = np.stack([-u[:, 1], u[:, 0]], axis=-1)
+        if axial is not None:
+            n = np.where(np.broadcast_to(np.asarray(axial, dtype=bool), lk.shape)[:, None], u, n)
+        cp = sh.link_mid[lk] + offs[:, None] * u
+        wrench = np.stack([n[:, 0], n[:, 1], cp[:, 0] * n[:, 1] - cp[:, 1] * n[:, 0]], axis=1)  # (P, 3)
+        try:
+            dxi = -np.linalg.solve(dw, wrench.T).T
+        except np.linalg.LinAlgError:
+            dxi = -(np.linalg.pinv(dw) @ wrench.T).T
+        on = lk[None, :] > np.arange(jx.size)[:, None]  # (J, P): the point on joint j's tail side
+        direct = np.where(on, (cp[None, :, 0] - jx[:, None]) * n[None, :, 1]
+                          - (cp[None, :, 1] - jy[:, None]) * n[None, :, 0], 0.0)
+        sig: np.ndarray = -(dxi @ dmj.T + direct.T)
+        return free, sig
+
     def held(self, r: np.ndarray, rdot: np.ndarray, links: np.ndarray, offsets_m: np.ndarray,
              shape: Shape | None = None) -> Held:
         """Joint torques of B hypotheses: links ``links[b]`` (B, m) held along their normals by posts at
