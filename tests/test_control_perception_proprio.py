@@ -55,12 +55,33 @@ def test_head_contacts_detected_against_the_worlds_contacts() -> None:
     from oal_driver.mock.load_register import load_noise
 
     case = Case("head_contact_left_ellipse", "single_post", 0, 0.0, cycles=1)
-    res = run_case(case, load_noise(), lab=False)
+    res = run_case(case, load_noise(), lab=False, contacts=True)
     assert res.error is None
     head = [(e, lat) for e, lat in zip(res.events, res.latency["proprioceptive"], strict=True) if e.link == 0]
     assert len(head) == 2 and {e.side for e, _ in head} == {1, -1}  # the head meets the post on both sides
     assert all(lat is not None and lat <= 0.25 for _, lat in head)
     assert res.false_alarms["proprioceptive"] == 0
+    # the post moves the torques by far more than the register's noise (8 units = 12 mN m), and the register
+    # reports that change to within its noise, offset and the dead band (docs/perception.md, the diagnosis)
+    for row in res.contacts:
+        dtau, reg = np.array(row.dtau_nm), np.array(row.register_nm)
+        assert row.force_n > 0.5 and np.max(np.abs(dtau)) > 0.05
+        assert np.max(np.abs(reg - dtau)) < 0.06
+
+
+def test_the_tracker_reports_a_firm_update_at_once_and_a_weak_one_when_confirmed() -> None:
+    from oal_control.perception.proprio import ContactTracker, Hypothesis
+
+    firm, weak = Hypothesis((0,), (1,), 500.0, 5.0, (-2.0,)), Hypothesis((2,), (-1,), 40.0, 5.0, (0.5,))
+    none = Hypothesis((), (), 3.0, 3.0, ())
+    tr = ContactTracker(confirm=3, window=4, gain=300.0)
+    assert [(c.link, c.side) for c in tr.update(0.0, firm)] == [(0, 1)]  # 495 of chi-square gained at once
+    assert tr.update(0.04, weak) and [c.link for c in tr.contacts] == [0]  # one weak update: not yet
+    tr.update(0.08, weak)
+    assert [c.link for c in tr.update(0.12, weak)] == [0, 2]  # 3 of the last 4
+    for t in (0.16, 0.2, 0.24):
+        tr.update(t, none)
+    assert [c.link for c in tr.update(0.28, none)] == []  # kept while in the window, then dropped
 
 
 def test_no_contact_sensed_on_free_ground() -> None:

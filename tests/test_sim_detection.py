@@ -38,3 +38,14 @@ def test_oal_sim_detect_refuses_bad_arguments(capsys: pytest.CaptureFixture[str]
         main(["sim-detect", "--seeds", "x", "--gaits", "travelling_wave", "--arenas", "free"])
     with pytest.raises(SystemExit, match="no arena 'nowhere'"):
         main(["sim-detect", "--arenas", "nowhere"])
+
+
+def test_contact_categories_say_why_a_contact_is_hard_to_attribute() -> None:
+    from oal_sim.detection import categories, clean
+
+    side = Event(1, 1, 1.0, 1.5, 1.2, axial=0.1)
+    ahead = Event(0, -1, 3.0, 3.02, 0.3, axial=0.97)  # a tap of a post ahead of the head tip
+    tail = Event(6, 1, 1.1, 2.0, 2.0)  # starts within 0.25 s of the first
+    assert clean(side, [side]) and categories(side, [side]) == []
+    assert categories(side, [side, tail]) == ["overlap"]
+    assert categories(ahead, [ahead]) == ["frontal", "short", "weak"] and not clean(ahead, [ahead])

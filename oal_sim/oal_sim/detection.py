@@ -31,9 +31,10 @@ from oal_control.perception.proprio import (
     ProprioSettings,
     decide,
 )
+from oal_control.perception.statics import GroundStatics
 from oal_control.perception.types import Percept
 from oal_description.arena import load_arena
-from oal_description.robot import Robot, load_robot
+from oal_description.robot import load_robot
 from oal_driver.mock.load_register import LoadNoise, LoadRegisterModel, load_noise
 from oal_driver.protocol.units import RAD_PER_TICK
 from oal_gait.gaits.library import find_gait
@@ -61,7 +62,7 @@ class Event:
     t0: float
     t1: float
     peak_n: float = 0.0  # the largest force of the contact (N)
-    axial: float = 0.0  # |cos| of the post normal to the link axis at the start (1: a post ahead of the tip)
+    axial: float = 0.0  # largest |cos| of the post normal to the link axis in the first 0.1 s (1: ahead)
 
 
 @dataclass(frozen=True)
@@ -88,6 +89,21 @@ class CaseResult:
     error: str | None = None
     proprio_s: float = 0.0  # wall time of proprioceptive perception (s)
     trace: list[tuple[float, str, Evidence | None]] = field(default_factory=list)  # per update, for replays
+    contacts: list[ContactRow] = field(default_factory=list)  # per event, with run_case(..., contacts=True)
+
+
+@dataclass(frozen=True)
+class ContactRow:
+    """What one true contact does to the joints in its first ``window_s``, at the step it moves them most:
+    the post's force, the World's servo torques minus the free-ground torques of the same shape and rate
+    (the change the post causes, N m, joints head to tail), and the present load read through the register
+    minus the same free-ground torques (what the register reports of that change)."""
+
+    event: Event
+    t: float  # s, the step
+    force_n: float  # the post's force on the link at that step
+    dtau_nm: tuple[float, ...]
+    register_nm: tuple[float, ...]
 
 
 def _side(u: np.ndarray, point: np.ndarray, centre: np.ndarray) -> int:
@@ -124,6 +140,8 @@ def true_events(rec: TrialRecord, posts: np.ndarray, merge_gap_s: float = MERGE_
                 events.append(Event(li, side, start, prev, peak, axial))
                 start, peak, axial = t, 0.0, a
             prev, peak = t, max(peak, f)
+            if t <= start + merge_gap_s + 1e-9:  # the normal over the contact's first merge_gap_s
+                axial = max(axial, a)
         events.append(Event(li, side, start, prev, peak, axial))
     return sorted(events, key=lambda e: (e.t0, e.link))
 
@@ -154,9 +172,37 @@ def score(events: Sequence[Event], percepts: Sequence[Percept], window_s: float 
     return lat, false
 
 
+def contact_rows(rec: TrialRecord, events: Sequence[Event], effort: np.ndarray, statics: GroundStatics,
+                 window_s: float = WINDOW_S) -> list[ContactRow]:
+    """Per event: the torque change its post causes (World torques minus free ground at the true shape and
+    rate) and the register's view of it, at the step within ``window_s`` of its start where it is largest."""
+    assert rec.joint_torque is not None
+    tau, t = rec.joint_torque, rec.t[1:]
+    cache: dict[int, np.ndarray] = {}
+
+    def free(k: int) -> np.ndarray:
+        if k not in cache:
+            dt = float(rec.t[k + 1] - rec.t[k])
+            cache[k] = statics.free(0.5 * (rec.r[k] + rec.r[k + 1]), (rec.r[k + 1] - rec.r[k]) / dt)
+        return cache[k]
+
+    rows = []
+    for e in events:
+        steps = np.flatnonzero((t >= e.t0 - 1e-9) & (t <= e.t0 + window_s + 1e-9)).tolist()
+        best = max(steps, key=lambda k: float(np.max(np.abs(tau[k] - free(k)))))
+        dtau = tau[best] - free(best)
+        c = rec.contacts[best]
+        force = sum(float(f) for link1, kind, f in zip(c["link"], c["kind"], c["force"], strict=True)
+                    if int(kind) == POST and int(link1) - 1 == e.link)
+        rows.append(ContactRow(e, float(t[best]), force, tuple(float(x) for x in dtau),
+                               tuple(float(x) for x in effort[best] - free(best))))
+    return rows
+
+
 def run_case(case: Case, noise: LoadNoise | None = None, settings: ProprioSettings | None = None,
-             lab: bool = True) -> CaseResult:
-    """Simulate one case and measure proprioceptive (and lab) detection against the World's contacts."""
+             lab: bool = True, contacts: bool = False) -> CaseResult:
+    """Simulate one case and measure proprioceptive (and lab) detection against the World's contacts
+    (``contacts``: also each contact's torque change and the register's view of it, contact_rows)."""
     import time
 
     robot = load_robot()
@@ -173,8 +219,10 @@ def run_case(case: Case, noise: LoadNoise | None = None, settings: ProprioSettin
     events = true_events(rec, arena.posts)
     loads = LoadRegisterModel.for_robot(robot, noise, seed=case.seed * 7919 + len(case.gait))
     proprio = ProprioPerception(robot, settings)
+    effort = np.array([loads.effort_nm(rec.joint_torque[k], robot.actuator.torque_limit)
+                       for k in range(len(rec.contacts))])
     t0 = time.perf_counter()
-    pp, trace = feed_proprio(robot, proprio, loads, rec, drive)
+    pp, trace = feed_proprio(proprio, effort, rec, drive)
     wall = time.perf_counter() - t0
     latency: dict[str, list[float | None]] = {}
     false: dict[str, int] = {}
@@ -187,22 +235,21 @@ def run_case(case: Case, noise: LoadNoise | None = None, settings: ProprioSettin
                         for k in range(len(rec.contacts))]
         latency["lab"], false["lab"] = score(events, lab_percepts)
     n = len(rec.contacts)
+    rows = contact_rows(rec, events, effort, proprio.statics) if contacts else []
     return CaseResult(case, n, float(rec.t[-1] - rec.t[0]) / case.period_s, events, latency, false,
-                      proprio_s=wall, trace=trace)
+                      proprio_s=wall, trace=trace, contacts=rows)
 
 
-def feed_proprio(robot: Robot, proprio: ProprioPerception, loads: LoadRegisterModel, rec: TrialRecord,
-                 drive: ShapeDrive) -> tuple[list[Percept], list[tuple[float, str, Evidence | None]]]:
-    """Percepts of every step (goal = the gait's angles, position in ticks, load through the register)
-    and each update's evidence (for :func:`replay`)."""
-    assert rec.joint_torque is not None
+def feed_proprio(proprio: ProprioPerception, effort: np.ndarray, rec: TrialRecord, drive: ShapeDrive
+                 ) -> tuple[list[Percept], list[tuple[float, str, Evidence | None]]]:
+    """Percepts of every step (goal = the gait's angles, position in ticks, ``effort`` (steps, J) the
+    present load read through the register, N m) and each update's evidence (for :func:`replay`)."""
     out, trace = [], []
     for k in range(len(rec.contacts)):
         t = float(rec.t[k + 1])
         goal = drive.angles(np.array(t))
         position = np.rint(rec.r[k + 1] / RAD_PER_TICK) * RAD_PER_TICK
-        load = loads.effort_nm(rec.joint_torque[k], robot.actuator.torque_limit)
-        out.append(proprio.update(t, goal, position, load))
+        out.append(proprio.update(t, goal, position, effort[k]))
         trace.append((t, proprio.last_kind, proprio.last_evidence))
     return out, trace
 
@@ -249,14 +296,15 @@ def cases(arenas: Sequence[str], seeds: Sequence[int], gaits: Sequence[str], cyc
     return out
 
 
-def _run(case: Case, noise: LoadNoise | None, lab: bool, settings: ProprioSettings | None) -> CaseResult:
-    return run_case(case, noise, settings, lab=lab)
+def _run(case: Case, noise: LoadNoise | None, lab: bool, settings: ProprioSettings | None,
+         contacts: bool) -> CaseResult:
+    return run_case(case, noise, settings, lab=lab, contacts=contacts)
 
 
 def run_cases(items: Sequence[Case], noise: LoadNoise | None = None, jobs: int = 1, lab: bool = True,
-              settings: ProprioSettings | None = None) -> list[CaseResult]:
-    return map_ordered(partial(_run, noise=noise, lab=lab, settings=settings), items, workers=jobs,
-                       label="sim-detect")
+              settings: ProprioSettings | None = None, contacts: bool = False) -> list[CaseResult]:
+    return map_ordered(partial(_run, noise=noise, lab=lab, settings=settings, contacts=contacts), items,
+                       workers=jobs, label="sim-detect")
 
 
 def isolated(e: Event, events: Sequence[Event], window_s: float = WINDOW_S) -> bool:
@@ -274,8 +322,7 @@ CLEAN_DURATION_S = 0.05
 
 def clean(e: Event, events: Sequence[Event], window_s: float = WINDOW_S) -> bool:
     """A contact the torques can attribute: isolated, not frontal, CLEAN_PEAK_N for CLEAN_DURATION_S."""
-    return (isolated(e, events, window_s) and e.axial <= FRONTAL_AXIAL and e.peak_n >= CLEAN_PEAK_N
-            and e.t1 - e.t0 >= CLEAN_DURATION_S)
+    return not categories(e, events, window_s)
 
 
 def _rate(lat: Sequence[float | None]) -> float | None:
@@ -332,6 +379,39 @@ def summarize(results: Sequence[CaseResult], links: Sequence[int] = LINKS_OF_INT
                      "false_alarms": r.false_alarms,
                      "detected": {s: sum(x is not None for x in v) for s, v in r.latency.items()}}
                     for r in results]
+    return out
+
+
+def categories(e: Event, events: Sequence[Event], window_s: float = WINDOW_S) -> list[str]:
+    """Why a contact may be hard to attribute: overlap (another contact on as it starts), frontal (a post
+    ahead of the head tip), short (under CLEAN_DURATION_S), weak (under CLEAN_PEAK_N); none = clean."""
+    out = []
+    if not isolated(e, events, window_s):
+        out.append("overlap")
+    if e.axial > FRONTAL_AXIAL:
+        out.append("frontal")
+    if e.t1 - e.t0 < CLEAN_DURATION_S:
+        out.append("short")
+    if e.peak_n < CLEAN_PEAK_N:
+        out.append("weak")
+    return out
+
+
+def contact_table(results: Sequence[CaseResult], links: Sequence[int] = LINKS_OF_INTEREST
+                  ) -> list[dict[str, Any]]:
+    """The per-contact rows of the results (run_case with contacts=True) on ``links``, for --contacts."""
+    out = []
+    for r in results:
+        lat = r.latency.get("proprioceptive", [None] * len(r.contacts))
+        for row, x in zip(r.contacts, lat, strict=True):
+            e = row.event
+            if e.link not in links:
+                continue
+            out.append({"arena": r.case.arena, "seed": r.case.seed, "gait": r.case.gait, "t0": e.t0,
+                        "duration_s": e.t1 - e.t0, "i0": e.link + 1, "side": e.side, "peak_n": e.peak_n,
+                        "t": row.t, "force_n": row.force_n, "dtau_nm": list(row.dtau_nm),
+                        "register_nm": list(row.register_nm), "categories": categories(e, r.events),
+                        "latency_s": x})
     return out
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from typing import Any
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -30,6 +31,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--no-lab", action="store_true", help="skip lab perception")
     p.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--contacts", action="store_true",
+                   help="also print every true contact on links 1 to 3: its force, the torque change it "
+                   "causes per joint (the World's servo torques minus free ground at the same shape and "
+                   "rate) and what the present load register reports of it, its category and latency")
     p.add_argument("--save", metavar="PATH", help="also pickle the per-case results (events, latencies, "
                    "each update's evidence) for oal_sim.detection.rescore")
     p.set_defaults(func=run)
@@ -55,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
     from oal_description.arena import ArenaConfigError, load_arena
     from oal_driver.mock.load_register import LoadRegisterError, load_noise
     from oal_gait.gaits.library import GaitLibraryError, find_gait
-    from oal_sim.detection import cases, run_cases, summarize
+    from oal_sim.detection import cases, contact_table, run_cases, summarize
 
     if args.cycles < 1 or args.steps_per_cycle < 8 or args.jobs < 1:
         raise SystemExit("oal sim-detect: need --cycles >= 1, --steps-per-cycle >= 8 and --jobs >= 1")
@@ -73,13 +78,15 @@ def run(args: argparse.Namespace) -> int:
     except (ArenaConfigError, GaitLibraryError, LoadRegisterError) as exc:
         raise SystemExit(f"oal sim-detect: {exc}") from None
     items = cases(arenas, _seeds(args.seeds), gaits, args.cycles, args.period, args.steps_per_cycle)
-    results = run_cases(items, noise, jobs=args.jobs, lab=not args.no_lab)
+    results = run_cases(items, noise, jobs=args.jobs, lab=not args.no_lab, contacts=args.contacts)
     if args.save:
         import pickle
         from pathlib import Path
 
         Path(args.save).write_bytes(pickle.dumps(results))
     summary = summarize(results)
+    if args.contacts:
+        summary["contacts"] = contact_table(results)
     summary["load_model"] = args.load_model
     summary["period_s"] = args.period
     summary["update_hz"] = args.steps_per_cycle / args.period
@@ -88,8 +95,10 @@ def run(args: argparse.Namespace) -> int:
         return 0
     print(f"contact detection on links {summary['links_paper_i0']} (paper i0, head = 1) within "
           f"{summary['window_s']} s; joint_states at {summary['update_hz']:g} Hz")
-    print(f"{'arena':14s} {'source':18s} {'events':>6s} {'rate':>6s} {'all links':>9s} {'lat med':>7s} "
-          f"{'lat p90':>7s} {'FA/cycle':>8s} {'FA/upd':>7s}")
+    if args.contacts:
+        _print_contacts(summary["contacts"])
+    print(f"{'arena':14s} {'source':18s} {'events':>6s} {'rate':>6s} {'clean':>9s} {'all links':>9s} "
+          f"{'lat med':>7s} {'lat p90':>7s} {'FA/cycle':>8s} {'FA/upd':>7s}")
     for arena, e in summary["per_arena"].items():
         for src in ("proprioceptive", "proprioceptive_pm1", "lab"):
             if src not in e:
@@ -99,8 +108,26 @@ def run(args: argparse.Namespace) -> int:
             def f(x: float | None, d: int = 3) -> str:
                 return "-" if x is None else f"{x:.{d}f}"
 
-            print(f"{arena:14s} {src:18s} {m['events']:6d} {f(m['detection_rate'], 2):>6s} "
+            clean = f"{f(m['detection_rate_clean'], 2)}/{m['events_clean']}"
+            print(f"{arena:14s} {src:18s} {m['events']:6d} {f(m['detection_rate'], 2):>6s} {clean:>9s} "
                   f"{f(m['detection_rate_all_links'], 2):>9s} {f(m['latency_median_s'], 2):>7s} "
                   f"{f(m['latency_p90_s'], 2):>7s} {f(m['false_alarms_per_gait_cycle']):>8s} "
                   f"{f(m['false_alarms_per_update'], 4):>7s}")
     return 0
+
+
+def _print_contacts(rows: list[dict[str, Any]]) -> None:
+    """One line per contact: case, link (paper i0) and side, force, torque change and register view (mN m)."""
+    print("contacts on links 1-3 (paper i0): the step of the first 0.25 s where the post moves the torques "
+          "most; dtau = World torques - free ground (mN m, joints head to tail), reg = present load - free "
+          "ground; categories: overlap = another contact on, frontal = post ahead of the tip, "
+          "short < 0.05 s, weak < 0.5 N")
+    for r in rows:
+        def mnm(v: list[float]) -> str:
+            return " ".join(f"{1000 * x:+5.0f}" for x in v)
+
+        lat = r["latency_s"]
+        print(f"{r['arena']:12s} {r['seed']:5d} {r['gait'][:16]:16s} t0 {r['t0']:6.2f} i0 {r['i0']} side "
+              f"{r['side']:+d} F {r['force_n']:5.2f} N  dtau [{mnm(r['dtau_nm'])}]  "
+              f"reg [{mnm(r['register_nm'])}]"
+              f"  {','.join(r['categories']) or 'clean'}  lat {'-' if lat is None else f'{lat:.2f}'}")
