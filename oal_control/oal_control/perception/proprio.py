@@ -3,12 +3,12 @@
 Per joint_states update: the joint torques are estimated from the present load (the AX-12A's inferred
 drive output, N m) and from the position lag behind the goal through the servo's compliance law, fused by
 their variances. The quasi-static model (perception.statics) predicts the torques the same shape change
-needs on free ground and with a post holding each link at one of a few points (the paper's V1 model); a
-contact is sensed when the free-ground prediction misses the measured torques by more than their noise
-(chi-square on the joints) and a held-link hypothesis explains most of the miss with a post force that
-pushes the body away from a post; the link, and the side the post must be on, are those of the best
-hypothesis, reported once it holds for ``confirm`` consecutive updates. Model, figures, limits:
-docs/perception.md.
+needs on free ground, and the torque change per newton of a post force at points along each link and at
+the head tip (the force's moment plus the ground's re-balancing: its signature); a contact is sensed when
+the free-ground prediction misses the measured torques by more than their noise (chi-square on the
+joints) and one post's signature explains the miss, clearly better than any post on another link or side;
+the sign of its fitted force gives the side. A (link, side) is reported once it holds for ``confirm`` of
+``window`` updates. Model, figures, limits: docs/perception.md.
 """
 
 from __future__ import annotations

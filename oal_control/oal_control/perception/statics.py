@@ -9,6 +9,8 @@ point of link k (the paper's V1 model, a frictionless post): that point has no v
 normal, and the post's force lambda n (n the link's left normal) is the constraint's multiplier, which
 must push the body away from the post, so its sign says on which side the post is. xi and the
 multipliers solve W(xi) + G^T lambda = 0, G xi + h = 0 by damped Newton, every hypothesis at once.
+The linear alternative proprioception uses (free_and_signatures): the torque change per newton of a force
+at a point, the ground re-balancing through dW/dxi at the free-ground solution.
 
 Forces: the engine's scale-free ground forces times the body's weight per metre (uniform along the body
 when robot.yaml's head and tail masses are 0, as now; otherwise its mean).
