@@ -25,15 +25,24 @@ import numpy as np
 
 from oal_control.atlas import Atlas, AtlasError, load_atlas, marker_frame, to_frame
 from oal_control.decision import GaitRequest
+from oal_control.lookahead import Candidate, PlanState, Predictor
 from oal_control.perception.lab import LabPerception
 from oal_control.perception.proprio import ProprioPerception, ProprioSettings
 from oal_control.perception.types import Percept
 from oal_description.arena import Arena
 from oal_description.chain import Chain, link_segments
 from oal_description.robot import Robot
+from oal_gait.gaits.library import find_gait
 from oal_tracking.midline import markers_on_chain
 
 MODES = ("lab", "proprioceptive")
+PLANNERS = ("atlas", "lookahead")
+_ENTRY_GRID = np.arange(64) / 64.0  # gait phases searched for the entry nearest the body's shape
+#: The look-ahead's candidate gaits: the libraries' distinct open-loop gaits (the benchmark's set).
+LOOKAHEAD_GAITS = (
+    "head_contact_left_ellipse", "refined_link1_left", "refined_link1_right", "refined_link2_left",
+    "refined_link2_right", "refined_link3_left", "refined_link3_right", "travelling_wave", "sparse_ellipse",
+)
 TWO_PI = 2.0 * math.pi
 NO_PERCEPTION = "open loop, no perception yet"
 
@@ -57,6 +66,12 @@ class DecisionSettings:
     frontal_deg: float = 45.0  # lab: a head contact within this angle of the head's axis is detrimental
     dense_posts: int = 12  # this many known posts within the atlas grid: a dense field, travelling wave
     dense_gait: str = "travelling_wave"  # the gait of dense fields (the paper's Results D)
+    planner: str = "atlas"  # "atlas" (one-post table) or "lookahead" (a predictor simulates candidates)
+    lookahead_gaits: tuple[str, ...] = LOOKAHEAD_GAITS  # candidates of the look-ahead
+    lookahead_phases: tuple[float, ...] = (0.0, 0.5)  # entry phases (fractions of a cycle) of each
+    lookahead_margin_bl: float = 0.01  # a switch must be predicted this much better than staying
+    lookahead_entry: str = "phases"  # "phases": each gait at every lookahead_phases; "nearest": each gait at
+    # the one phase whose shape is nearest the body's (the shortest blend)
 
     def __post_init__(self) -> None:
         for name in ("stale_s", "switch_margin_bl", "jam_penalty_bl", "steer_bl_per_rad", "no_progress_bl",
@@ -64,6 +79,22 @@ class DecisionSettings:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
                 raise ControllerError(f"decision settings: {name} must be a finite number >= 0, got {v!r}")
+        if self.planner not in PLANNERS:
+            raise ControllerError(f"decision settings: planner must be one of {', '.join(PLANNERS)}, got "
+                                  f"{self.planner!r}")
+        if not self.lookahead_gaits or any(not isinstance(g, str) or not g for g in self.lookahead_gaits):
+            raise ControllerError(f"decision settings: lookahead_gaits must be gait names, got "
+                                  f"{self.lookahead_gaits!r}")
+        if not self.lookahead_phases or any(not (isinstance(p, int | float) and 0.0 <= p < 1.0)
+                                            for p in self.lookahead_phases):
+            raise ControllerError(f"decision settings: lookahead_phases must be fractions in [0, 1), got "
+                                  f"{self.lookahead_phases!r}")
+        if self.lookahead_entry not in ("phases", "nearest"):
+            raise ControllerError(f"decision settings: lookahead_entry must be 'phases' or 'nearest', got "
+                                  f"{self.lookahead_entry!r}")
+        if not (math.isfinite(self.lookahead_margin_bl) and self.lookahead_margin_bl >= 0):
+            raise ControllerError(f"decision settings: lookahead_margin_bl must be >= 0, got "
+                                  f"{self.lookahead_margin_bl!r}")
         for name in ("decisions_per_cycle", "dense_posts"):
             d = getattr(self, name)
             if isinstance(d, bool) or not isinstance(d, int) or d < 1:
@@ -74,7 +105,8 @@ class Controller:
     """Chooses gait, phase and wave direction from what perception reports (see module doc)."""
 
     def __init__(self, robot: Robot, settings: DecisionSettings, post_map: Arena | None, mode: str, *,
-                 atlas: Atlas | None = None, proprio_settings: ProprioSettings | None = None) -> None:
+                 atlas: Atlas | None = None, proprio_settings: ProprioSettings | None = None,
+                 predictor: Predictor | None = None) -> None:
         if mode not in MODES:
             raise ControllerError(f"controller mode must be one of {', '.join(MODES)}, got {mode!r}")
         if mode == "lab" and post_map is None:
@@ -85,6 +117,9 @@ class Controller:
             self._dense_index = self.atlas.gait_index(settings.dense_gait)
         except AtlasError as exc:
             raise ControllerError(f"controller: {exc}") from None
+        if settings.planner == "lookahead" and predictor is None:
+            raise ControllerError("controller: planner 'lookahead' needs a predictor (oal_sim.lookahead)")
+        self.predictor = predictor
         self.robot = robot
         self.settings = settings
         self.post_map = post_map
@@ -99,6 +134,7 @@ class Controller:
         self._t_valid: float | None = None
         self._midline: np.ndarray | None = None  # last valid midline (lab)
         self._shape: np.ndarray | None = None  # last commanded yaw angles (proprio)
+        self._present: np.ndarray | None = None  # last present yaw angles (proprio)
         # generator state
         self._gait: str | None = None
         self._cycle = 0
@@ -116,6 +152,7 @@ class Controller:
         self._fallback: str | None = NO_PERCEPTION
         self._last: GaitRequest | None = None
         self.decisions: list[GaitRequest] = []
+        self._gait_samples: dict[str, np.ndarray] = {}  # gait -> joint angles on _ENTRY_GRID (look-ahead)
 
     # ------------------------------------------------------------------ inputs
     def on_midline(self, t: float, xy: np.ndarray, valid: bool) -> None:
@@ -138,6 +175,7 @@ class Controller:
             return
         self.percept = self.proprio.update(t, commanded, position, load)
         self._shape = np.asarray(commanded, dtype=float).copy()
+        self._present = np.asarray(position, dtype=float).copy()
         if self.percept.valid:
             self._t_valid = t
             if self._fallback == NO_PERCEPTION:
@@ -204,6 +242,8 @@ class Controller:
         if frame is not None:
             self._frames = [f for f in self._frames if f[0] >= self._tick - s.decisions_per_cycle]
             self._frames.append((self._tick, frame))
+        if s.planner == "lookahead":
+            return self._choose_lookahead(t)
         if self._recover_until is not None:
             if self._tick < self._recover_until:
                 return None
@@ -227,14 +267,7 @@ class Controller:
             return None, np.zeros((0, 2))
         pose = np.zeros(3)
         frame = marker_frame(markers_on_chain(self.chain, self._shape, pose, self.marker_s))
-        head, tail = link_segments(self.chain, self._shape, frame="com-mean", g=pose)
-        out = []
-        for c in self.percept.contacts:
-            a, b = head[c.link], tail[c.link]
-            u = (a - b) / float(np.hypot(*(a - b)))
-            left = np.array([-u[1], u[0]])
-            out.append(0.5 * (a + b) + c.side * left * (0.5 * self.robot.width_m + self.post_radius))
-        return None, to_frame(frame, np.array(out)) / self.bl
+        return None, to_frame(frame, self._sensed_posts(self._shape, pose)) / self.bl
 
     def _recovery_trigger(self, t: float, frame: np.ndarray | None, posts: np.ndarray) -> str | None:
         s = self.settings
@@ -301,6 +334,75 @@ class Controller:
             f"no post in reach, steering {'left' if steer > 0 else 'right'}" if steer else "no post known")
         return self._request(atlas.gaits[gi], float(atlas.phases[pi]), 1,
                              f"atlas: {what}; predicts {best:+.3f} BL/cycle (staying {stay:+.3f})", t)
+
+    def _plan_state(self, t: float) -> PlanState | None:
+        """The perceived body and the known posts in one world frame (lab: mocap's; proprioception: the
+        body frame now, a post beside each sensed contact)."""
+        assert self._gait is not None
+        if self.mode == "lab":
+            assert self.lab is not None and self.post_map is not None
+            if self.lab.pose is None or self.lab.shape is None:
+                return None
+            pose, shape, posts = self.lab.pose, self.lab.shape, self.post_map.posts
+        else:
+            if self._present is None:
+                return None
+            pose, shape = np.zeros(3), self._present
+            posts = self._sensed_posts(shape, pose)
+        return PlanState(t=t, pose=np.asarray(pose, dtype=float), shape=np.asarray(shape, dtype=float),
+                         gait=self._gait, gait_phase=self._gait_phase % 1.0, direction=self._direction,
+                         posts=np.asarray(posts, dtype=float).reshape(-1, 2))
+
+    def _sensed_posts(self, shape: np.ndarray, pose: np.ndarray) -> np.ndarray:
+        """A post beside each sensed contact (the link's midpoint, the sensed side), world frame of pose."""
+        if self.percept is None or not self.percept.contacts:
+            return np.zeros((0, 2))
+        head, tail = link_segments(self.chain, shape, frame="com-mean", g=pose)
+        out = []
+        for c in self.percept.contacts:
+            a, b = head[c.link], tail[c.link]
+            u = (a - b) / float(np.hypot(*(a - b)))
+            left = np.array([-u[1], u[0]])
+            out.append(0.5 * (a + b) + c.side * left * (0.5 * self.robot.width_m + self.post_radius))
+        return np.array(out)
+
+    def _entry_phases(self, gait: str, shape: np.ndarray) -> tuple[float, ...]:
+        """The phases a candidate gait is entered at (settings.lookahead_entry)."""
+        if self.settings.lookahead_entry == "phases":
+            return tuple(float(p) for p in self.settings.lookahead_phases)
+        if gait not in self._gait_samples:
+            ev = find_gait(gait).evaluator()
+            self._gait_samples[gait] = np.asarray(ev.joint_angles(_ENTRY_GRID))
+        d = np.linalg.norm(self._gait_samples[gait] - shape[None, :], axis=1)
+        p = float(_ENTRY_GRID[int(np.argmin(d))])
+        return (p,)
+
+    def _choose_lookahead(self, t: float) -> GaitRequest | None:
+        """Simulate staying, every candidate gait at every entry phase and the running gait reversed
+        over the predictor's horizon; switch to the best when it beats staying by the margin."""
+        s = self.settings
+        assert self.predictor is not None and self._gait is not None
+        state = self._plan_state(t)
+        if state is None:
+            return None
+        cands: list[Candidate | None] = [None]
+        cands += [Candidate(g, float(p), 1) for g in s.lookahead_gaits
+                  for p in self._entry_phases(g, state.shape) if not (g == self._gait and self._direction == 1
+                          and abs(math.remainder(p - self._gait_phase, 1.0)) < 0.02)]
+        cands.append(Candidate(self._gait, self._gait_phase % 1.0, -self._direction))  # the wave reversed
+        preds = self.predictor.predict(state, cands)
+        score = [p.forward_bl - s.jam_penalty_bl * p.jammed for p in preds]
+        best = int(np.argmax(score[1:])) + 1
+        stay = score[0]
+        if score[best] < stay + s.lookahead_margin_bl:
+            return None
+        c = cands[best]
+        assert c is not None
+        what = "the wave reversed" if c.gait == self._gait and c.direction != self._direction else c.gait
+        return self._request(c.gait, c.phase, c.direction,
+                             f"look-ahead: {what} predicts {score[best]:+.3f} BL/cycle over "
+                             f"{self.predictor.horizon_cycles:g} cycle(s) (staying {stay:+.3f}, "
+                             f"{len(state.posts)} post(s) known)", t)
 
     def status(self) -> dict[str, str]:
         """Key/values for diagnostics (the node publishes them)."""

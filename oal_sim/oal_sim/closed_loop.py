@@ -23,6 +23,7 @@ import numpy as np
 from oal_control.atlas import Atlas, AtlasError, load_atlas
 from oal_control.controller import Controller, ControllerError, DecisionSettings
 from oal_control.decision import GaitRequest
+from oal_control.lookahead import LookaheadError
 from oal_control.perception.lab import PostMapError, load_post_map
 from oal_control.perception.proprio import ProprioSettings
 from oal_description.arena import Arena
@@ -30,6 +31,7 @@ from oal_description.robot import Robot
 from oal_driver.mock.load_register import LoadRegisterModel, load_noise
 from oal_gait.gaits.library import find_gait
 from oal_gait.gaits.schedule import GaitSchedule, Motion
+from oal_sim.lookahead import LookaheadSettings, QuasiStaticPredictor
 from oal_sim.world import TrialRecord, World
 
 
@@ -80,6 +82,8 @@ class ClosedLoopRun:
     switches: list[str]
     decision_ms: list[float] = field(default_factory=list)  # wall time of each decide() that decided
     fallback_steps: int = 0  # steps at which the controller reported an open-loop fallback
+    planner: str = "atlas"  # the controller's planner
+    lookahead_solves: int = 0  # world step programs the look-ahead solved (its cost; 0 for the atlas)
 
     def summary(self, body_length: float) -> dict[str, Any]:
         out = self.record.summary(body_length)
@@ -91,6 +95,8 @@ class ClosedLoopRun:
             "decision_ms_max": float(ms.max()),
             "decision_ms_mean": float(ms.mean()),
             "fallback_steps": self.fallback_steps,
+            "planner": self.planner,
+            "lookahead_solves": self.lookahead_solves,
         })
         return out
 
@@ -181,17 +187,23 @@ def run_closed_loop(world: World, controller: Controller, cfg: ClosedLoopConfig)
         solver_counts=counts, command=command, joint_torque=torque, yielding=yielding,
         torque_limit_nm=float(np.max(world.servo.tau_limit_nm)),
     )
-    return ClosedLoopRun(rec, decisions, switches, decision_ms, fallback)
+    pred = controller.predictor
+    solves = int(getattr(pred, "solves", 0)) if pred is not None else 0
+    return ClosedLoopRun(rec, decisions, switches, decision_ms, fallback, controller.settings.planner, solves)
 
 
 def closed_loop_trial(robot: Robot, world: World, mode: str, start_gait: str, period_s: float, cycles: int,
                       steps_per_cycle: int, start_phase: float, *, ramp: bool = True,
                       post_map: str | Path | None = None, atlas: str | Path | Atlas | None = None,
                       mocap_noise_m: float = 0.0, settings: DecisionSettings | None = None,
-                      dropouts: tuple[tuple[float, float], ...] = (), seed: int = 0) -> ClosedLoopRun:
+                      dropouts: tuple[tuple[float, float], ...] = (), seed: int = 0,
+                      planner: str | None = None,
+                      lookahead: LookaheadSettings | None = None) -> ClosedLoopRun:
     """A closed-loop trial in the world's arena; the post map is the arena's posts unless a file is given.
+    ``planner`` (default: the settings'): "atlas" or "lookahead" (oal_sim.lookahead, the quasi-static world
+    among the post map's posts in lab mode, the sensed posts in proprioceptive mode).
 
-    Bad input (mode, post map, atlas, settings) raises ClosedLoopError with one line."""
+    Bad input (mode, post map, atlas, settings, planner) raises ClosedLoopError with one line."""
     try:
         pm: Arena | None = None
         if mode == "lab":
@@ -199,13 +211,21 @@ def closed_loop_trial(robot: Robot, world: World, mode: str, start_gait: str, pe
                 world.arena, walls=np.zeros((0, 2, 2)))
         at = atlas if isinstance(atlas, Atlas) else load_atlas(atlas)
         st = settings if settings is not None else DecisionSettings()
+        if planner is not None:
+            st = replace(st, planner=planner)
+        predictor = None
+        if st.planner == "lookahead":
+            known = pm if pm is not None else replace(world.arena, posts=np.zeros((0, 2)),
+                                                      walls=np.zeros((0, 2, 2)))
+            predictor = QuasiStaticPredictor(robot, period_s, known, lookahead or LookaheadSettings(
+                steps_per_cycle=steps_per_cycle))
         # joint states come once per simulation step here: they are stale only after more than 1.5 steps
         dt = period_s / steps_per_cycle
         proprio = ProprioSettings(stale_s=max(ProprioSettings().stale_s, 1.5 * dt))
-        controller = Controller(robot, st, pm, mode, atlas=at, proprio_settings=proprio)
+        controller = Controller(robot, st, pm, mode, atlas=at, proprio_settings=proprio, predictor=predictor)
         cfg = ClosedLoopConfig(period_s=period_s, cycles=cycles, steps_per_cycle=steps_per_cycle,
                                start_gait=start_gait, start_phase=start_phase, ramp=ramp,
                                mocap_noise_m=mocap_noise_m, dropouts=dropouts, seed=seed)
-    except (ControllerError, PostMapError, AtlasError) as exc:
+    except (ControllerError, PostMapError, AtlasError, LookaheadError) as exc:
         raise ClosedLoopError(str(exc)) from None
     return run_closed_loop(world, controller, cfg)

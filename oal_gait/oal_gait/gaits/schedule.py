@@ -198,6 +198,25 @@ class GaitSchedule:
         self._deferred_entry: tuple[float, int] | None = None
         self._completed = 0
 
+    @classmethod
+    def running(
+        cls, motion: Motion, t: float, *, phase: float, direction: int = 1,
+        speed_limit_rad_s: float | None = None,
+    ) -> GaitSchedule:
+        """A schedule already running ``motion`` at full amplitude at t, at gait ``phase`` (0..1) in
+        ``direction``, until stopped: what a look-ahead rebuilds from the generator's published state."""
+        if not (isinstance(phase, int | float) and math.isfinite(phase) and 0.0 <= phase < 1.0):
+            raise ScheduleError(f"running: phase must be a fraction of a cycle in [0, 1), got {phase!r}")
+        if isinstance(direction, bool) or direction not in (1, -1):
+            raise ScheduleError(f"running: direction must be +1 or -1, got {direction!r}")
+        period = motion.period_s
+        sched = cls(motion, 0, 0.5 * period, speed_limit_rad_s=speed_limit_rad_s)
+        sched.start(t - period)  # the ramp-in is over half a period before t
+        seg = sched._segments[0]
+        phase0 = (phase - direction * (t - seg.t_begin) / period) % 1.0
+        sched._segments = [replace(seg, phase0=phase0, direction=direction)]
+        return sched
+
     # ------------------------------------------------------------------ inputs
     @staticmethod
     def _check_cycles(cycles: int) -> int:

@@ -95,6 +95,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--mocap-noise", type=float, default=0.0,
                    help="lab mode: marker noise sd in m (default 0)")
     p.add_argument("--atlas", default=None, help="controller atlas file (default config/control/atlas.json)")
+    p.add_argument("--planner", choices=("atlas", "lookahead"), default=None,
+                   help="with --controller: atlas (one-post table, the default) or lookahead (every "
+                        "candidate gait simulated from the perceived state, oal_sim.lookahead)")
     p.add_argument("--start-phase", type=float, default=None,
                    help="with --controller and --arena: the gait phase (fraction of a cycle) the ramp "
                         "leads into (default 0)")
@@ -226,11 +229,11 @@ def run(args: argparse.Namespace) -> int:
                 run_cl = closed_loop_trial(robot, world, args.controller, args.gait, args.period, args.cycles,
                                            args.steps_per_cycle, phase, ramp=args.post_at is None,
                                            post_map=args.post_map, atlas=args.atlas,
-                                           mocap_noise_m=args.mocap_noise)
+                                           mocap_noise_m=args.mocap_noise, planner=args.planner)
                 rec = run_cl.record
                 closed = {k: v for k, v in run_cl.summary(robot.body_length_m).items()
                           if k in ("decisions", "switches", "decision_ms_max", "decision_ms_mean",
-                                   "fallback_steps")}
+                                   "fallback_steps", "planner", "lookahead_solves")}
                 closed["controller"] = args.controller
             else:
                 rec = simulate_gait(world, drive, args.cycles, args.steps_per_cycle, args.mocap_hz,

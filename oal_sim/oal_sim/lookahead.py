@@ -1,0 +1,121 @@
+"""The quasi-static look-ahead: each candidate gait simulated from the perceived state (issue 20).
+
+``QuasiStaticPredictor(robot, period_s)`` implements oal_control.lookahead.Predictor with the
+project's quasi-static world (oal_sim.world: Coulomb ground, robot.yaml's AX-12A servos, rigid posts
+of the post map). For each candidate it rebuilds what the generator runs from its published state
+(``GaitSchedule.running``), switches as the generator would (``GaitSchedule.switch``: the same
+blend), steps the world over the horizon and scores it with the benchmark's own metric (forward
+advance per cycle along each cycle's start heading) and the world's jam rule. The world is put back
+after each candidate, so every candidate starts from the same state.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from oal_control.lookahead import Candidate, LookaheadError, PlanState, Prediction
+from oal_description.arena import Arena
+from oal_description.robot import Robot
+from oal_gait.gaits.library import find_gait
+from oal_gait.gaits.schedule import GaitSchedule, Motion
+from oal_sim.world import TrialRecord, World
+
+
+@dataclass(frozen=True)
+class LookaheadSettings:
+    """The look-ahead's model resolution and horizon."""
+
+    horizon_cycles: float = 1.0  # cycles simulated per candidate
+    steps_per_cycle: int = 50  # the world's steps per cycle (the benchmark's)
+    elements_per_link: int = 10  # ground-friction elements per link of the look-ahead's world (the world's)
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.horizon_cycles) and 0.0 < self.horizon_cycles <= 4.0):
+            raise LookaheadError(f"look-ahead: horizon_cycles must be in (0, 4], got {self.horizon_cycles!r}")
+        if isinstance(self.steps_per_cycle, bool) or not isinstance(self.steps_per_cycle, int) or (
+                self.steps_per_cycle < 8):
+            raise LookaheadError(f"look-ahead: steps_per_cycle must be an integer >= 8, got "
+                                 f"{self.steps_per_cycle!r}")
+
+
+class QuasiStaticPredictor:
+    """Predicts candidates with the quasi-static world among the known posts (module doc)."""
+
+    def __init__(self, robot: Robot, period_s: float, post_map: Arena,
+                 settings: LookaheadSettings | None = None) -> None:
+        if not (math.isfinite(period_s) and period_s > 0):
+            raise LookaheadError(f"look-ahead: period_s must be > 0, got {period_s!r}")
+        self.robot = robot
+        self.period_s = float(period_s)
+        self.settings = settings or LookaheadSettings()
+        self.horizon_cycles = self.settings.horizon_cycles
+        self._template = replace(post_map, walls=np.zeros((0, 2, 2)))
+        self._worlds: dict[bytes, World] = {}
+        self._motions: dict[str, Motion] = {}
+        self.solves = 0  # world step programs solved by all predictions (the cost)
+
+    def _motion(self, name: str) -> Motion:
+        if name not in self._motions:
+            self._motions[name] = Motion.make(find_gait(name), self.period_s)
+        return self._motions[name]
+
+    def _world(self, posts: np.ndarray) -> World:
+        key = np.ascontiguousarray(posts, dtype=float).tobytes()
+        world = self._worlds.get(key)
+        if world is None:
+            if len(self._worlds) >= 4:
+                self._worlds.pop(next(iter(self._worlds)))
+            arena = replace(self._template, posts=np.asarray(posts, dtype=float).reshape(-1, 2))
+            world = World(self.robot, arena, start_tol_m=math.inf,
+                          elements_per_link=self.settings.elements_per_link)
+            self._worlds[key] = world
+        return world
+
+    def predict(self, state: PlanState, candidates: list[Candidate | None]) -> list[Prediction]:
+        """One prediction per candidate (None: stay on the running gait), each from ``state``."""
+        world = self._world(state.posts)
+        spc = self.settings.steps_per_cycle
+        n = max(1, int(round(self.horizon_cycles * spc)))
+        dt = self.period_s / spc
+        out = []
+        for cand in candidates:
+            sched = GaitSchedule.running(self._motion(state.gait), state.t, phase=state.gait_phase % 1.0,
+                                         direction=state.direction, speed_limit_rad_s=world.speed_limit)
+            if cand is not None:
+                sched.switch(self._motion(cand.gait), state.t, phase=cand.phase, direction=cand.direction)
+            out.append(self._run(world, sched, state, n, dt, spc))
+        return out
+
+    def _run(self, world: World, sched: GaitSchedule, state: PlanState, n: int, dt: float,
+             spc: int) -> Prediction:
+        world.set_shape(np.asarray(state.shape, dtype=float))
+        world.state.pose = np.asarray(state.pose, dtype=float).copy()
+        world.state.t = float(state.t)
+        world.state.xi = np.zeros(3)
+        s0 = world.solves
+        start = world.state.pose.copy()
+        total, held, last = 0.0, False, start
+        for k in range(n):
+            ta, tb = state.t + k * dt, state.t + (k + 1) * dt
+            sa, sm, sb = sched.sample(ta), sched.sample(0.5 * (ta + tb)), sched.sample(tb)
+            res = world.step(sm.positions, sm.velocities, dt, r_start=sa.positions, r_end=sb.positions)
+            held = held or bool(res.yielding.any())
+            if (k + 1) % spc == 0 or k == n - 1:
+                total += _forward(start, world.state.pose)
+                last, start = start, world.state.pose.copy()
+        self.solves += world.solves - s0
+        bl = self.robot.body_length_m
+        d = world.state.pose - last
+        jammed = held and math.hypot(d[0], d[1]) < TrialRecord.JAM_DISPLACEMENT_BL * bl and abs(
+            float(d[2])) < TrialRecord.JAM_TURN_RAD
+        turn = float(world.state.pose[2] - state.pose[2])
+        return Prediction(forward_bl=total / bl / max(self.horizon_cycles, n / spc), turn_rad=turn,
+                          jammed=bool(jammed))
+
+
+def _forward(a: np.ndarray, b: np.ndarray) -> float:
+    """Advance from pose a to pose b along a's heading (m)."""
+    return float(math.cos(a[2]) * (b[0] - a[0]) + math.sin(a[2]) * (b[1] - a[1]))

@@ -1,0 +1,112 @@
+"""The look-ahead planner (issue 20): contract, controller logic, and that what it predicts happens."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from oal_control.controller import Controller, ControllerError, DecisionSettings
+from oal_control.lookahead import Candidate, LookaheadError, PlanState, Prediction
+from oal_description.arena import load_arena
+from oal_description.robot import load_robot
+from oal_gait.gaits.library import find_gait
+from oal_gait.gaits.schedule import GaitSchedule, Motion, ScheduleError
+from oal_sim.closed_loop import ClosedLoopError, closed_loop_trial
+from oal_sim.lookahead import LookaheadSettings
+from oal_sim.world import World
+
+ROBOT = load_robot()
+BL = ROBOT.body_length_m
+
+
+def test_running_schedule_is_at_the_published_phase_and_full_amplitude():
+    m = Motion.make(find_gait("travelling_wave"), 16.0)
+    for d in (1, -1):
+        s = GaitSchedule.running(m, 37.3, phase=0.3, direction=d)
+        a = s.sample(37.3)
+        assert a.state == "running" and a.envelope == 1.0 and a.direction == d
+        assert a.gait_phase == pytest.approx(0.3)
+        np.testing.assert_allclose(a.positions, m.angles(0.3), atol=1e-12)
+        assert s.sample(41.3).gait_phase == pytest.approx((0.3 + d * 0.25) % 1.0)
+    with pytest.raises(ScheduleError, match="phase must be a fraction"):
+        GaitSchedule.running(m, 0.0, phase=1.5)
+
+
+def test_bad_lookahead_input_is_one_clear_error():
+    with pytest.raises(LookaheadError, match="phase must be in"):
+        Candidate("travelling_wave", 1.0)
+    with pytest.raises(LookaheadError, match="direction"):
+        Candidate("travelling_wave", 0.0, 0)
+    with pytest.raises(LookaheadError, match="horizon_cycles"):
+        LookaheadSettings(horizon_cycles=0.0)
+    with pytest.raises(ControllerError, match="planner must be one of"):
+        DecisionSettings(planner="oracle")
+    with pytest.raises(ControllerError, match="lookahead_entry"):
+        DecisionSettings(lookahead_entry="random")
+    arena = load_arena("sparse_posts", ROBOT, seed=1)
+    with pytest.raises(ControllerError, match="needs a predictor"):
+        Controller(ROBOT, DecisionSettings(planner="lookahead"), arena, "lab")
+    with pytest.raises(ClosedLoopError, match="planner must be one of"):
+        closed_loop_trial(ROBOT, World(ROBOT, arena), "lab", "travelling_wave", 16.0, 1, 20, 0.0, planner="x")
+
+
+class _Table:
+    """A predictor that answers from a table (the controller's logic under test, not a model)."""
+
+    horizon_cycles = 1.0
+
+    def __init__(self, values: dict[tuple[str, int] | None, float]) -> None:
+        self.values = values
+        self.asked: list[Candidate | None] = []
+
+    def predict(self, state: PlanState, candidates: list[Candidate | None]) -> list[Prediction]:
+        self.asked = list(candidates)
+        return [Prediction(self.values.get(None if c is None else (c.gait, c.direction), 0.0), 0.0, False)
+                for c in candidates]
+
+
+def _decide(pred: _Table, margin: float = 0.01) -> object:
+    arena = load_arena("sparse_posts", ROBOT, seed=1)
+    st = DecisionSettings(planner="lookahead", lookahead_gaits=("travelling_wave", "refined_link2_left"),
+                          lookahead_margin_bl=margin)
+    c = Controller(ROBOT, st, arena, "lab", predictor=pred)
+    world = World(ROBOT, arena)
+    gait = "head_contact_left_ellipse"
+    c.on_midline(0.0, world.markers(), True)
+    c.on_gait_state(0.0, gait, 0, 0.9, True, gait_phase=0.9, direction=1)
+    c.on_midline(1.0, world.markers(), True)
+    c.on_gait_state(1.0, gait, 1, 0.0, True, gait_phase=0.0, direction=1)
+    return c.decide(1.0)
+
+
+def test_lookahead_switches_to_the_best_prediction_only_beyond_the_margin():
+    pred = _Table({None: 0.10, ("travelling_wave", 1): 0.30, ("refined_link2_left", 1): 0.20})
+    req = _decide(pred)
+    assert req is not None and req.gait == "travelling_wave" and "look-ahead" in req.reason
+    # staying, both gaits at both entry phases, and the running gait reversed were all asked
+    assert pred.asked[0] is None and len(pred.asked) == 1 + 2 * 2 + 1
+    assert pred.asked[-1] == Candidate("head_contact_left_ellipse", 0.0, -1)
+    assert _decide(_Table({None: 0.295, ("travelling_wave", 1): 0.30}), margin=0.01) is None
+    rev = _decide(_Table({None: 0.0, ("head_contact_left_ellipse", -1): 0.1}))
+    assert rev is not None and rev.direction == -1
+
+
+def test_lookahead_predicts_what_the_simulator_then_does():
+    """The batch closed loop follows the schedule the generator runs; the look-ahead rebuilds it from the
+    published state: the chosen candidate's predicted cycle is the cycle the simulator then runs."""
+    robot, spc = ROBOT, 20
+    arena = load_arena("sparse_posts", robot, seed=1)
+    st = DecisionSettings(planner="lookahead", lookahead_gaits=("refined_link2_right", "refined_link1_right"),
+                          lookahead_phases=(0.0, 0.5), lookahead_margin_bl=0.0)
+    run = closed_loop_trial(robot, World(robot, arena), "lab", "travelling_wave", 16.0, 1, spc, 0.0,
+                            settings=st, lookahead=LookaheadSettings(steps_per_cycle=spc))
+    first = run.decisions[0]
+    assert first.t == pytest.approx(0.0) and first.gait != "travelling_wave"
+    predicted = float(first.reason.split("predicts ")[1].split(" ")[0])
+    staying = float(first.reason.split("staying ")[1].split(",")[0])
+    actual = float(run.record.displacement_per_cycle()[0, 0]) / BL
+    assert actual == pytest.approx(predicted, abs=2e-3)
+    assert predicted > staying  # and the post helps: the switch beats the open-loop gait there
+    assert math.isfinite(run.lookahead_solves) and run.lookahead_solves > 0
