@@ -171,7 +171,7 @@ def run_closed_loop(world: World, controller: Controller, cfg: ClosedLoopConfig)
                                  gait_phase=sb.phase if sb.gait_phase is None else sb.gait_phase,
                                  direction=sb.direction)
         c0 = time.perf_counter()
-        req = controller.decide(tb)
+        req = controller.decide(tb) if k < n - 1 else None  # the trial ends here: nothing to decide
         if req is not None:
             decision_ms.append(1e3 * (time.perf_counter() - c0))
             decisions.append(req)

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from oal_control.controller import PLANNERS, DecisionSettings
 from oal_description.arena import load_arena
 from oal_description.robot import load_robot
 from oal_gait.gaits.library import find_gait
@@ -67,6 +68,10 @@ class BenchSettings:
     on: str = "test"  # "test" or "design": the seeds the evaluation runs on (design: tuning only)
     resamples: int = RESAMPLES
     arenas: tuple[str, ...] = ARENAS
+    controllers: tuple[str, ...] = CONTROLLERS
+    gaits: tuple[str, ...] = ()  # open-loop gaits evaluated (empty: the screening's, see top)
+    lab_planner: str = "lookahead"  # the lab controller's planner (oal_control.controller.PLANNERS)
+    proprio_planner: str = "atlas"  # the proprioceptive controller's planner
 
     def __post_init__(self) -> None:
         if not self.arenas or any(a not in ARENAS for a in self.arenas):
@@ -75,6 +80,13 @@ class BenchSettings:
             raise BenchError(f"need seeds >= 1 and design_seeds >= 1, got {self.seeds}, {self.design_seeds}")
         if not self.horizons or any(h < 1 or h > self.cycles for h in self.horizons):
             raise BenchError(f"horizons {self.horizons} must be in 1..cycles ({self.cycles})")
+        if not self.controllers or any(c not in CONTROLLERS for c in self.controllers):
+            raise BenchError(f"controllers {self.controllers} must be among {', '.join(CONTROLLERS)}")
+        if any(g not in OPEN_LOOP_GAITS for g in self.gaits):
+            raise BenchError(f"gaits {self.gaits} must be among {', '.join(OPEN_LOOP_GAITS)}")
+        for name in ("lab_planner", "proprio_planner"):
+            if getattr(self, name) not in PLANNERS:
+                raise BenchError(f"{name} must be one of {', '.join(PLANNERS)}, got {getattr(self, name)!r}")
         if self.on not in ("test", "design"):
             raise BenchError(f"'on' must be 'test' or 'design', got {self.on!r}")
 
@@ -119,9 +131,13 @@ def run_task(task: Task, settings: BenchSettings) -> dict[str, Any]:
             drive = ShapeDrive(drive_gait, settings.period_s, 1.0, 0.5 * settings.period_s)
             rec = simulate_gait(world, drive, task.cycles, settings.steps_per_cycle, exact_clearance=False)
         else:
+            planner = settings.lab_planner if task.kind == "lab" else settings.proprio_planner
             run = closed_loop_trial(robot, world, task.kind, task.gait, settings.period_s, task.cycles,
-                                    settings.steps_per_cycle, task.phase)
+                                    settings.steps_per_cycle, task.phase,
+                                    settings=controller_settings(planner))
             rec = run.record
+            out["planner"] = planner
+            out["lookahead_solves"] = run.lookahead_solves
             out["decisions"] = len(run.decisions)
             out["reversals"] = sum(d.direction < 0 for d in run.decisions)
             out["decision_ms_max"] = max(run.decision_ms, default=0.0)
@@ -133,16 +149,22 @@ def run_task(task: Task, settings: BenchSettings) -> dict[str, Any]:
     return out
 
 
+def controller_settings(planner: str) -> DecisionSettings:
+    """The benchmark's controller: the atlas decides once per cycle (docs/closed-loop.md), the look-ahead
+    twice (a half-cycle receding horizon: better on the design seeds, docs/closed-loop.md)."""
+    return DecisionSettings(planner=planner, decisions_per_cycle=2 if planner == "lookahead" else 1)
+
+
 # --------------------------------------------------------------------------- screening (design seeds)
 
 
 def screen(settings: BenchSettings, gaits: Sequence[str] = OPEN_LOOP_GAITS) -> dict[str, Any]:
     """Each gait's mean over the design seeds at each start phase; its best phase per arena type."""
-    tasks = [Task("open", g, a, s, p, settings.screen_cycles) for a in ARENAS for g in gaits
+    tasks = [Task("open", g, a, s, p, settings.screen_cycles) for a in settings.arenas for g in gaits
              for p in START_PHASES for s in range(1, settings.design_seeds + 1)]
     rows = map_ordered(partial(run_task, settings=settings), tasks, workers=settings.jobs, label="screening")
-    table: dict[str, dict[str, Any]] = {a: {} for a in ARENAS}
-    for a in ARENAS:
+    table: dict[str, dict[str, Any]] = {a: {} for a in settings.arenas}
+    for a in settings.arenas:
         for g in gaits:
             means = {}
             for p in START_PHASES:
@@ -181,11 +203,11 @@ def evaluate(settings: BenchSettings, screening: dict[str, Any]) -> dict[str, An
     tasks: list[Task] = []
     for a in settings.arenas:
         start = screening["table"][a].get(CONTROLLER_START_GAIT, {"best_phase": 0.0})["best_phase"]
-        for g in _open_set(screening, a, settings.top):
+        for g in settings.gaits or _open_set(screening, a, settings.top):
             phase = screening["table"][a][g]["best_phase"]
             tasks += [Task("open", g, a, s, phase, settings.cycles) for s in seeds]
         tasks += [Task(c, CONTROLLER_START_GAIT, a, s, start, settings.cycles)
-                  for c in CONTROLLERS for s in seeds]
+                  for c in settings.controllers for s in seeds]
     t0 = time.perf_counter()
     rows = map_ordered(partial(run_task, settings=settings), tasks, workers=settings.jobs, label="benchmark")
     wall = time.perf_counter() - t0

@@ -25,6 +25,14 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="evaluate on the test seeds (default) or on the design seeds (tuning only)")
     p.add_argument("--arenas", default=",".join(("sparse_posts", "dense_posts", "beyond_reach_posts")),
                    help="arena types, comma separated (default all three)")
+    p.add_argument("--controllers", default="lab,proprioceptive",
+                   help="closed-loop controllers run (default lab,proprioceptive)")
+    p.add_argument("--gaits", default="",
+                   help="open-loop gaits run, comma separated (default: the screening's, see --top)")
+    p.add_argument("--lab-planner", default="lookahead", choices=("atlas", "lookahead"),
+                   help="the lab controller's planner (default lookahead)")
+    p.add_argument("--proprio-planner", default="atlas", choices=("atlas", "lookahead"),
+                   help="the proprioceptive controller's planner (default atlas)")
     p.add_argument("--screening", default=None, help="reuse the screening of an earlier --json output")
     p.add_argument("--screen-only", action="store_true",
                    help="only the design-seed screening (write it with --json, reuse it with --screening)")
@@ -45,7 +53,10 @@ def run(args: argparse.Namespace) -> int:
         horizons = tuple(int(h) for h in args.horizons.split(","))
         st = BenchSettings(seeds=args.seeds, design_seeds=args.design_seeds, cycles=args.cycles,
                            horizons=horizons, period_s=args.period, steps_per_cycle=args.steps_per_cycle,
-                           jobs=args.jobs, top=args.top, on=args.on, arenas=tuple(args.arenas.split(",")))
+                           jobs=args.jobs, top=args.top, on=args.on, arenas=tuple(args.arenas.split(",")),
+                           controllers=tuple(c for c in args.controllers.split(",") if c),
+                           gaits=tuple(g for g in args.gaits.split(",") if g),
+                           lab_planner=args.lab_planner, proprio_planner=args.proprio_planner)
     except (ValueError, BenchError) as exc:
         raise SystemExit(f"oal closed-loop-bench: {exc}") from None
     t0 = time.perf_counter()
