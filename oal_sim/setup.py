@@ -22,5 +22,6 @@ setup(
             "mock_world = oal_sim.commands.mock_world:main",
         ],
         "oal.command_packages": ["oal_sim = oal_sim.commands"],
+        "oal.predictors": ["quasistatic = oal_sim.lookahead:make_predictor"],
     },
 )

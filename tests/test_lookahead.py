@@ -75,9 +75,9 @@ def _decide(pred: _Table, margin: float = 0.01) -> object:
     world = World(ROBOT, arena)
     gait = "head_contact_left_ellipse"
     c.on_midline(0.0, world.markers(), True)
-    c.on_gait_state(0.0, gait, 0, 0.9, True, gait_phase=0.9, direction=1)
+    c.on_gait_state(0.0, gait, 0, 0.9, True, gait_phase=0.9, direction=1, period_s=16.0)
     c.on_midline(1.0, world.markers(), True)
-    c.on_gait_state(1.0, gait, 1, 0.0, True, gait_phase=0.0, direction=1)
+    c.on_gait_state(1.0, gait, 1, 0.0, True, gait_phase=0.0, direction=1, period_s=16.0)
     return c.decide(1.0)
 
 
@@ -110,3 +110,16 @@ def test_lookahead_predicts_what_the_simulator_then_does():
     assert actual == pytest.approx(predicted, abs=2e-3)
     assert predicted > staying  # and the post helps: the switch beats the open-loop gait there
     assert math.isfinite(run.lookahead_solves) and run.lookahead_solves > 0
+
+
+def test_the_node_finds_the_predictor_by_name_and_refuses_an_unknown_one():
+    from oal_control.controller_settings import settings_from_parameters
+    from oal_control.lookahead import empty_post_map, load_predictor
+    from oal_sim.lookahead import QuasiStaticPredictor
+
+    s = settings_from_parameters({"planner": "lookahead", "post_map_file": "sparse_posts"}, ROBOT)
+    assert s.decision.planner == "lookahead" and s.decision.decisions_per_cycle == 2
+    assert s.predictor == "quasistatic"
+    assert isinstance(load_predictor("quasistatic", ROBOT, empty_post_map(ROBOT)), QuasiStaticPredictor)
+    with pytest.raises(LookaheadError, match="'mujoco' is not installed; installed: quasistatic"):
+        load_predictor("mujoco", ROBOT, empty_post_map(ROBOT))

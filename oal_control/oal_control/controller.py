@@ -73,6 +73,12 @@ class DecisionSettings:
     lookahead_entry: str = "phases"  # "phases": each gait at every lookahead_phases; "nearest": each gait at
     # the one phase whose shape is nearest the body's (the shortest blend)
 
+    @classmethod
+    def for_planner(cls, planner: str) -> DecisionSettings:
+        """A planner's settings as the benchmark and the node run it: the atlas decides once per cycle,
+        the look-ahead twice (a half-cycle receding horizon; docs/closed-loop.md)."""
+        return cls(planner=planner, decisions_per_cycle=2 if planner == "lookahead" else 1)
+
     def __post_init__(self) -> None:
         for name in ("stale_s", "switch_margin_bl", "jam_penalty_bl", "steer_bl_per_rad", "no_progress_bl",
                      "recovery_cycles", "frontal_deg"):
@@ -142,6 +148,7 @@ class Controller:
         self._gait_phase = 0.0
         self._direction = 1
         self._running = False
+        self._period_s: float | None = None  # the generator's gait period (GaitState)
         self._tick: int | None = None  # the last decision point's interval index of the clock
         self._clock_phase: float | None = None
         self._pending = False
@@ -182,12 +189,15 @@ class Controller:
                 self._fallback = None
 
     def on_gait_state(self, t: float, gait: str, cycle: int, phase: float, running: bool, *,
-                      gait_phase: float | None = None, direction: int = 1) -> None:
+                      gait_phase: float | None = None, direction: int = 1,
+                      period_s: float | None = None) -> None:
         """The gait generator's state: its cycle clock (cycle, phase 0..1) and, when it reports them, the
         gait's own phase (0..1) and direction (after a switch they differ from the clock)."""
         self._gait, self._cycle, self._phase, self._running = gait, int(cycle), float(phase), bool(running)
         self._gait_phase = float(phase if gait_phase is None else gait_phase)
         self._direction = int(direction)
+        if period_s is not None:
+            self._period_s = float(period_s)
         tick = self._cycle * self.settings.decisions_per_cycle + int(math.floor(
             self._phase * self.settings.decisions_per_cycle + 1e-9))
         # a new decision interval, or the clock's phase wrapping (the ramp-in reports cycle 0 too)
@@ -339,6 +349,8 @@ class Controller:
         """The perceived body and the known posts in one world frame (lab: mocap's; proprioception: the
         body frame now, a post beside each sensed contact)."""
         assert self._gait is not None
+        if self._period_s is None:
+            return None  # the generator has not said its period yet
         if self.mode == "lab":
             assert self.lab is not None and self.post_map is not None
             if self.lab.pose is None or self.lab.shape is None:
@@ -349,8 +361,9 @@ class Controller:
                 return None
             pose, shape = np.zeros(3), self._present
             posts = self._sensed_posts(shape, pose)
-        return PlanState(t=t, pose=np.asarray(pose, dtype=float), shape=np.asarray(shape, dtype=float),
-                         gait=self._gait, gait_phase=self._gait_phase % 1.0, direction=self._direction,
+        return PlanState(t=t, period_s=self._period_s, pose=np.asarray(pose, dtype=float),
+                         shape=np.asarray(shape, dtype=float), gait=self._gait,
+                         gait_phase=self._gait_phase % 1.0, direction=self._direction,
                          posts=np.asarray(posts, dtype=float).reshape(-1, 2))
 
     def _sensed_posts(self, shape: np.ndarray, pose: np.ndarray) -> np.ndarray:

@@ -45,6 +45,7 @@ from oal_control.controller_settings import (
 )
 from oal_control.decision import GaitRequest
 from oal_control.decision_codec import STATUS_NAME, TOPIC, DecisionRecord, encode_decision
+from oal_control.lookahead import LookaheadError, empty_post_map, load_predictor
 from oal_description import node_shell
 from oal_description.node_entry import Stop, launch
 from oal_description.params import ParameterError
@@ -69,7 +70,13 @@ class ControllerNode(node_shell.ShellNode):
         self.log_robot_file(self.robot.source)
         self.settings: ControllerSettings = settings_from_parameters(values, self.robot)
         s = self.settings
-        self.ctrl = Controller(self.robot, s.decision, s.post_map, s.mode, atlas=s.atlas)
+        predictor = None
+        if s.decision.planner == "lookahead":
+            try:  # the model by name (oal_sim's quasi-static world): no import of the simulator here
+                predictor = load_predictor(s.predictor, self.robot, s.post_map or empty_post_map(self.robot))
+            except LookaheadError as exc:
+                raise ParameterError(f"predictor: {exc}") from None
+        self.ctrl = Controller(self.robot, s.decision, s.post_map, s.mode, atlas=s.atlas, predictor=predictor)
         self._yaw = list(self.robot.yaw_joint_names)
         self._n_markers = len(self.robot.marker_s_m)
         self._commanded: np.ndarray | None = None
@@ -152,10 +159,10 @@ class ControllerNode(node_shell.ShellNode):
             return
         self._gait_state = (_seconds(msg.header.stamp), gs)
 
-    def _state_at(self, t: float) -> tuple[str, int, float, bool, float, int] | None:
+    def _state_at(self, t: float) -> tuple[str, int, float, bool, float, int, float] | None:
         """The generator's state at t: the last gait_state (10 Hz and on every change) run on by the
         clock, so the controller's decision points fall where the generator's phase is now:
-        (gait, cycle, phase, running, gait phase, direction)."""
+        (gait, cycle, phase, running, gait phase, direction, period s)."""
         if self._gait_state is None:
             return None
         t0, gs = self._gait_state
@@ -169,7 +176,7 @@ class ControllerNode(node_shell.ShellNode):
         cycle, phase = math.floor(x), x - math.floor(x)
         direction = 1 if gs.direction is None else gs.direction
         gp = (gs.phase if gs.gait_phase is None else gs.gait_phase) + direction * dt / gs.period_s
-        return gs.gait, cycle, phase, gs.running, gp % 1.0, direction
+        return gs.gait, cycle, phase, gs.running, gp % 1.0, direction, gs.period_s
 
     def _feed_perception(self, now: float) -> None:
         """The newest midline / joint state to the controller, and when the next may go: perception
@@ -200,9 +207,9 @@ class ControllerNode(node_shell.ShellNode):
         if at_tick or now >= self._next_perception:
             self._feed_perception(now)
         if state is not None:
-            gait, cycle, phase, running, gait_phase, direction = state
+            gait, cycle, phase, running, gait_phase, direction, period = state
             self.ctrl.on_gait_state(now, gait, cycle, phase, running, gait_phase=gait_phase,
-                                    direction=direction)
+                                    direction=direction, period_s=period)
         req = self.ctrl.decide(now)
         if req is not None:
             self._send(req)

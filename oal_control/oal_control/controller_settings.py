@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from oal_control.atlas import Atlas, AtlasError, load_atlas
-from oal_control.controller import MODES, DecisionSettings
+from oal_control.controller import MODES, PLANNERS, DecisionSettings
 from oal_description.arena import Arena, ArenaConfigError, load_arena
 from oal_description.params import ROBOT_FILE, Param, ParameterError, ParamTable
 from oal_description.robot import Robot
@@ -29,6 +29,11 @@ PARAMETERS = ParamTable(
         Param("post_map_seed", "int", -1, "seed of a random arena file (-1 = the file's own)", low=-1),
         Param("atlas_file", "str", "", "the controller's atlas of one-post outcomes (oal control-atlas); "
               "empty = config/control/atlas.json"),
+        Param("planner", "str", "atlas", "how decisions are made: atlas (a table of one-post outcomes, "
+              "milliseconds) or lookahead (every candidate gait simulated from the perceived state by the "
+              "predictor, seconds of CPU per decision; docs/closed-loop.md)", choices=PLANNERS),
+        Param("predictor", "str", "quasistatic", "the look-ahead's model: an installed `oal.predictors` "
+              "entry point (oal_sim registers quasistatic)", nonempty=True),
         Param("rate_hz", "float", 20.0, "decision rate: Controller.decide is called this often (Hz)",
               low=0.0, high=MAX_RATE_HZ, low_open=True),
         Param("stale_s", "float", 0.5, "perception older than this (mocap midline in lab mode, joint "
@@ -62,6 +67,7 @@ class ControllerSettings:
     perception_budget: float
     decision: DecisionSettings
     atlas: Atlas
+    predictor: str = "quasistatic"
 
 
 def settings_from_parameters(values: Mapping[str, Any], robot: Robot) -> ControllerSettings:
@@ -82,7 +88,7 @@ def settings_from_parameters(values: Mapping[str, Any], robot: Robot) -> Control
         atlas = load_atlas(v["atlas_file"] or None)
     except AtlasError as exc:
         raise ParameterError(f"atlas_file: {exc}") from None
-    decision = DecisionSettings()
+    decision = DecisionSettings.for_planner(v["planner"])
     if "stale_s" in {f.name for f in dataclasses.fields(DecisionSettings)}:
         decision = dataclasses.replace(decision, stale_s=v["stale_s"])
     return ControllerSettings(
@@ -96,4 +102,5 @@ def settings_from_parameters(values: Mapping[str, Any], robot: Robot) -> Control
         perception_budget=v["perception_budget"],
         decision=decision,
         atlas=atlas,
+        predictor=v["predictor"],
     )

@@ -10,9 +10,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from importlib.metadata import entry_points
 from typing import Protocol
 
 import numpy as np
+
+from oal_description.arena import Arena
+from oal_description.robot import Robot
 
 
 class LookaheadError(ValueError):
@@ -40,6 +44,7 @@ class PlanState:
     """The perceived body at a decision point and what the gait generator is running."""
 
     t: float  # s, the generator's clock
+    period_s: float  # the gait period the generator runs (s)
     pose: np.ndarray  # (3,) com-mean body frame in the world: x, y (m), heading (rad)
     shape: np.ndarray  # (n_joints,) yaw joint angles (rad), head to tail
     gait: str  # the running gait
@@ -57,6 +62,12 @@ class Prediction:
     jammed: bool  # a servo held (torque limit) while the body did not move (the world's jam rule)
 
 
+class PredictorFactory(Protocol):
+    """Makes a predictor for a robot among the posts it knows (an ``oal.predictors`` entry point)."""
+
+    def __call__(self, robot: Robot, post_map: Arena) -> Predictor: ...
+
+
 class Predictor(Protocol):
     """A model that says what each candidate does from a perceived state (oal_sim.lookahead)."""
 
@@ -65,3 +76,24 @@ class Predictor(Protocol):
     def predict(self, state: PlanState, candidates: list[Candidate | None]) -> list[Prediction]:
         """One prediction per candidate, in order; None: stay on the running gait."""
         ...
+
+
+PREDICTOR_GROUP = "oal.predictors"
+
+
+def empty_post_map(robot: Robot) -> Arena:
+    """No posts known yet (proprioception senses them as it goes): the predictor's starting map."""
+    return Arena(name="sensed", description="posts sensed by proprioception", posts=np.zeros((0, 2)),
+                 post_radius_m=0.03 * robot.body_length_m, walls=np.zeros((0, 2, 2)),
+                 start_pose=(0.0, 0.0, 0.0))
+
+
+def load_predictor(name: str, robot: Robot, post_map: Arena) -> Predictor:
+    """The predictor registered as ``name`` in the ``oal.predictors`` entry points (oal_sim registers
+    ``quasistatic``): the controller node finds the model without importing the simulator's package."""
+    found = {ep.name: ep for ep in entry_points(group=PREDICTOR_GROUP)}
+    if name not in found:
+        raise LookaheadError(f"look-ahead predictor {name!r} is not installed; installed: "
+                             f"{', '.join(sorted(found)) or 'none'} (entry points {PREDICTOR_GROUP!r})")
+    factory: PredictorFactory = found[name].load()
+    return factory(robot, post_map)

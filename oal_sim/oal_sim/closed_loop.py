@@ -169,7 +169,7 @@ def run_closed_loop(world: World, controller: Controller, cfg: ClosedLoopConfig)
             controller.on_joints(tb, sb.positions, world.state.r, loads.effort_nm(res.joint_torque_nm))
         controller.on_gait_state(tb, sb.gait, sb.cycle, sb.phase, sb.running,
                                  gait_phase=sb.phase if sb.gait_phase is None else sb.gait_phase,
-                                 direction=sb.direction)
+                                 direction=sb.direction, period_s=sb.period_s)
         c0 = time.perf_counter()
         req = controller.decide(tb) if k < n - 1 else None  # the trial ends here: nothing to decide
         if req is not None:
@@ -217,7 +217,7 @@ def closed_loop_trial(robot: Robot, world: World, mode: str, start_gait: str, pe
         if st.planner == "lookahead":
             known = pm if pm is not None else replace(world.arena, posts=np.zeros((0, 2)),
                                                       walls=np.zeros((0, 2, 2)))
-            predictor = QuasiStaticPredictor(robot, period_s, known, lookahead or LookaheadSettings(
+            predictor = QuasiStaticPredictor(robot, known, lookahead or LookaheadSettings(
                 steps_per_cycle=steps_per_cycle))
         # joint states come once per simulation step here: they are stale only after more than 1.5 steps
         dt = period_s / steps_per_cycle

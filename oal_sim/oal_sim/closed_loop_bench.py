@@ -134,7 +134,7 @@ def run_task(task: Task, settings: BenchSettings) -> dict[str, Any]:
             planner = settings.lab_planner if task.kind == "lab" else settings.proprio_planner
             run = closed_loop_trial(robot, world, task.kind, task.gait, settings.period_s, task.cycles,
                                     settings.steps_per_cycle, task.phase,
-                                    settings=controller_settings(planner))
+                                    settings=DecisionSettings.for_planner(planner))
             rec = run.record
             out["planner"] = planner
             out["lookahead_solves"] = run.lookahead_solves
@@ -147,12 +147,6 @@ def run_task(task: Task, settings: BenchSettings) -> dict[str, Any]:
         out["error"] = f"{type(exc).__name__}: {exc}"
     out["cpu_s"] = time.process_time() - c0
     return out
-
-
-def controller_settings(planner: str) -> DecisionSettings:
-    """The benchmark's controller: the atlas decides once per cycle (docs/closed-loop.md), the look-ahead
-    twice (a half-cycle receding horizon: better on the design seeds, docs/closed-loop.md)."""
-    return DecisionSettings(planner=planner, decisions_per_cycle=2 if planner == "lookahead" else 1)
 
 
 # --------------------------------------------------------------------------- screening (design seeds)

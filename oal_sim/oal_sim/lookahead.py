@@ -1,6 +1,6 @@
 """The quasi-static look-ahead: each candidate gait simulated from the perceived state (issue 20).
 
-``QuasiStaticPredictor(robot, period_s)`` implements oal_control.lookahead.Predictor with the
+``QuasiStaticPredictor(robot, post_map)`` implements oal_control.lookahead.Predictor with the
 project's quasi-static world (oal_sim.world: Coulomb ground, robot.yaml's AX-12A servos, rigid posts
 of the post map). For each candidate it rebuilds what the generator runs from its published state
 (``GaitSchedule.running``), switches as the generator would (``GaitSchedule.switch``: the same
@@ -44,23 +44,20 @@ class LookaheadSettings:
 class QuasiStaticPredictor:
     """Predicts candidates with the quasi-static world among the known posts (module doc)."""
 
-    def __init__(self, robot: Robot, period_s: float, post_map: Arena,
-                 settings: LookaheadSettings | None = None) -> None:
-        if not (math.isfinite(period_s) and period_s > 0):
-            raise LookaheadError(f"look-ahead: period_s must be > 0, got {period_s!r}")
+    def __init__(self, robot: Robot, post_map: Arena, settings: LookaheadSettings | None = None) -> None:
         self.robot = robot
-        self.period_s = float(period_s)
         self.settings = settings or LookaheadSettings()
         self.horizon_cycles = self.settings.horizon_cycles
         self._template = replace(post_map, walls=np.zeros((0, 2, 2)))
         self._worlds: dict[bytes, World] = {}
-        self._motions: dict[str, Motion] = {}
+        self._motions: dict[tuple[str, float], Motion] = {}
         self.solves = 0  # world step programs solved by all predictions (the cost)
 
-    def _motion(self, name: str) -> Motion:
-        if name not in self._motions:
-            self._motions[name] = Motion.make(find_gait(name), self.period_s)
-        return self._motions[name]
+    def _motion(self, name: str, period_s: float) -> Motion:
+        key = (name, float(period_s))
+        if key not in self._motions:
+            self._motions[key] = Motion.make(find_gait(name), period_s)
+        return self._motions[key]
 
     def _world(self, posts: np.ndarray) -> World:
         key = np.ascontiguousarray(posts, dtype=float).tobytes()
@@ -76,16 +73,20 @@ class QuasiStaticPredictor:
 
     def predict(self, state: PlanState, candidates: list[Candidate | None]) -> list[Prediction]:
         """One prediction per candidate (None: stay on the running gait), each from ``state``."""
+        if not (math.isfinite(state.period_s) and state.period_s > 0):
+            raise LookaheadError(f"look-ahead: the gait period must be > 0 s, got {state.period_s!r}")
         world = self._world(state.posts)
         spc = self.settings.steps_per_cycle
         n = max(1, int(round(self.horizon_cycles * spc)))
-        dt = self.period_s / spc
+        dt = state.period_s / spc
         out = []
         for cand in candidates:
-            sched = GaitSchedule.running(self._motion(state.gait), state.t, phase=state.gait_phase % 1.0,
-                                         direction=state.direction, speed_limit_rad_s=world.speed_limit)
+            sched = GaitSchedule.running(self._motion(state.gait, state.period_s), state.t,
+                                         phase=state.gait_phase % 1.0, direction=state.direction,
+                                         speed_limit_rad_s=world.speed_limit)
             if cand is not None:
-                sched.switch(self._motion(cand.gait), state.t, phase=cand.phase, direction=cand.direction)
+                sched.switch(self._motion(cand.gait, state.period_s), state.t, phase=cand.phase,
+                             direction=cand.direction)
             out.append(self._run(world, sched, state, n, dt, spc))
         return out
 
@@ -114,6 +115,11 @@ class QuasiStaticPredictor:
         turn = float(world.state.pose[2] - state.pose[2])
         return Prediction(forward_bl=total / bl / max(self.horizon_cycles, n / spc), turn_rad=turn,
                           jammed=bool(jammed))
+
+
+def make_predictor(robot: Robot, post_map: Arena) -> QuasiStaticPredictor:
+    """The ``quasistatic`` entry point of ``oal.predictors`` (the controller node loads it by name)."""
+    return QuasiStaticPredictor(robot, post_map)
 
 
 def _forward(a: np.ndarray, b: np.ndarray) -> float:
