@@ -47,7 +47,15 @@ def run(args: argparse.Namespace) -> int:
     import time
     from pathlib import Path
 
-    from oal_sim.closed_loop_bench import BenchError, BenchSettings, evaluate, judge, plot_bench, screen
+    from oal_sim.closed_loop_bench import (
+        OPEN_LOOP_GAITS,
+        BenchError,
+        BenchSettings,
+        evaluate,
+        judge,
+        plot_bench,
+        screen,
+    )
 
     try:
         horizons = tuple(int(h) for h in args.horizons.split(","))
@@ -66,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
         except (OSError, KeyError, json.JSONDecodeError) as exc:
             raise SystemExit(f"oal closed-loop-bench: --screening {args.screening}: {exc}") from None
     else:
-        screening = screen(st)
+        screening = screen(st, st.gaits or OPEN_LOOP_GAITS)
     if args.screen_only:
         if args.json:
             Path(args.json).write_text(json.dumps({"settings": {**st.__dict__, "horizons": list(st.horizons)},
