@@ -336,15 +336,15 @@ class ProprioPerception:
         return Evidence(chi0, tuple(best), runner_up)
 
     def _joint_var(self, tau: np.ndarray) -> np.ndarray:
-        """Per joint variance of the measured torque against the model: the fused reading's (a dead-band
-        reading is uniform within the band), the model's, and a saturated joint's (known only to exceed)."""
+        """Per joint variance of the measured torque against the model: the fused reading's, the model's,
+        and a saturated joint's (known only to exceed). A dead-band reading's variance (band^2 / 3) is the
+        noise's to 1 % with config/servo_load.yaml's figures, so the fused variance does not depend on it."""
         s = self.settings
-        var_load = np.where(tau == 0.0, s.dead_band_nm ** 2 / 3.0, s.load_sd_nm ** 2)
+        var_load = s.load_sd_nm ** 2
         var_lag = self._lag_var()
         var = var_load if var_lag <= 0 else 1.0 / (1.0 / var_load + 1.0 / var_lag)
-        out: np.ndarray = var + s.model_sd_nm ** 2
         saturated = np.abs(tau) >= s.saturated * self.tau_limit_nm
-        out = np.where(saturated, out * SATURATED_VAR_FACTOR, out)
+        out: np.ndarray = (var + s.model_sd_nm ** 2) * np.where(saturated, SATURATED_VAR_FACTOR, 1.0)
         return out
 
     def _hypothesis(self, chi0: float, chi2: float, points: tuple[int, ...], force: tuple[float, ...],
