@@ -31,9 +31,10 @@ from oal_control.perception.proprio import (
     ProprioSettings,
     decide,
 )
+from oal_control.perception.statics import GroundStatics
 from oal_control.perception.types import Percept
 from oal_description.arena import load_arena
-from oal_description.robot import Robot, load_robot
+from oal_description.robot import load_robot
 from oal_driver.mock.load_register import LoadNoise, LoadRegisterModel, load_noise
 from oal_driver.protocol.units import RAD_PER_TICK
 from oal_gait.gaits.library import find_gait
@@ -61,6 +62,7 @@ class Event:
     t0: float
     t1: float
     peak_n: float = 0.0  # the largest force of the contact (N)
+    axial: float = 0.0  # largest |cos| of the post normal to the link axis in the first 0.1 s (1: ahead)
 
 
 @dataclass(frozen=True)
@@ -87,6 +89,21 @@ class CaseResult:
     error: str | None = None
     proprio_s: float = 0.0  # wall time of proprioceptive perception (s)
     trace: list[tuple[float, str, Evidence | None]] = field(default_factory=list)  # per update, for replays
+    contacts: list[ContactRow] = field(default_factory=list)  # per event, with run_case(..., contacts=True)
+
+
+@dataclass(frozen=True)
+class ContactRow:
+    """What one true contact does to the joints in its first ``window_s``, at the step it moves them most:
+    the post's force, the World's servo torques minus the free-ground torques of the same shape and rate
+    (the change the post causes, N m, joints head to tail), and the present load read through the register
+    minus the same free-ground torques (what the register reports of that change)."""
+
+    event: Event
+    t: float  # s, the step
+    force_n: float  # the post's force on the link at that step
+    dtau_nm: tuple[float, ...]
+    register_nm: tuple[float, ...]
 
 
 def _side(u: np.ndarray, point: np.ndarray, centre: np.ndarray) -> int:
@@ -96,30 +113,36 @@ def _side(u: np.ndarray, point: np.ndarray, centre: np.ndarray) -> int:
 
 def true_events(rec: TrialRecord, posts: np.ndarray, merge_gap_s: float = MERGE_GAP_S) -> list[Event]:
     """The World's post contacts carrying force, as events per (link, side); step k is dated rec.t[k + 1]."""
-    runs: dict[tuple[int, int], list[tuple[float, float]]] = {}
+    runs: dict[tuple[int, int], list[tuple[float, float, float]]] = {}
     for k, c in enumerate(rec.contacts):
         t = float(rec.t[k + 1])
-        keys: dict[tuple[int, int], float] = {}
+        keys: dict[tuple[int, int], tuple[float, float]] = {}
         for link1, kind, ob, pt, f in zip(c["link"], c["kind"], c["obstacle"], c["point"], c["force"],
                                           strict=True):
             if int(kind) != POST:
                 continue
             li = int(link1) - 1
             h = rec.links[k, li, 2]
-            key = (li, _side(np.array([math.cos(h), math.sin(h)]), np.asarray(pt), posts[int(ob)]))
-            keys[key] = keys.get(key, 0.0) + float(f)
-        for key, f in keys.items():
-            runs.setdefault(key, []).append((t, f))
+            u = np.array([math.cos(h), math.sin(h)])
+            normal = np.asarray(pt) - posts[int(ob)]
+            axial = abs(float(normal @ u)) / max(float(np.linalg.norm(normal)), 1e-12)
+            key = (li, _side(u, np.asarray(pt), posts[int(ob)]))
+            f0, a0 = keys.get(key, (0.0, 0.0))
+            keys[key] = (f0 + float(f), max(a0, axial))
+        for key, (f, a) in keys.items():
+            runs.setdefault(key, []).append((t, f, a))
     events = []
     for (li, side), samples in runs.items():
         start = prev = samples[0][0]
-        peak = 0.0
-        for t, f in samples:
+        peak, axial = 0.0, samples[0][2]
+        for t, f, a in samples:
             if t - prev > merge_gap_s + 1e-9:
-                events.append(Event(li, side, start, prev, peak))
-                start, peak = t, 0.0
+                events.append(Event(li, side, start, prev, peak, axial))
+                start, peak, axial = t, 0.0, a
             prev, peak = t, max(peak, f)
-        events.append(Event(li, side, start, prev, peak))
+            if t <= start + merge_gap_s + 1e-9:  # the normal over the contact's first merge_gap_s
+                axial = max(axial, a)
+        events.append(Event(li, side, start, prev, peak, axial))
     return sorted(events, key=lambda e: (e.t0, e.link))
 
 
@@ -149,9 +172,37 @@ def score(events: Sequence[Event], percepts: Sequence[Percept], window_s: float 
     return lat, false
 
 
+def contact_rows(rec: TrialRecord, events: Sequence[Event], effort: np.ndarray, statics: GroundStatics,
+                 window_s: float = WINDOW_S) -> list[ContactRow]:
+    """Per event: the torque change its post causes (World torques minus free ground at the true shape and
+    rate) and the register's view of it, at the step within ``window_s`` of its start where it is largest."""
+    assert rec.joint_torque is not None
+    tau, t = rec.joint_torque, rec.t[1:]
+    cache: dict[int, np.ndarray] = {}
+
+    def free(k: int) -> np.ndarray:
+        if k not in cache:
+            dt = float(rec.t[k + 1] - rec.t[k])
+            cache[k] = statics.free(0.5 * (rec.r[k] + rec.r[k + 1]), (rec.r[k + 1] - rec.r[k]) / dt)
+        return cache[k]
+
+    rows = []
+    for e in events:
+        steps = np.flatnonzero((t >= e.t0 - 1e-9) & (t <= e.t0 + window_s + 1e-9)).tolist()
+        best = max(steps, key=lambda k: float(np.max(np.abs(tau[k] - free(k)))))
+        dtau = tau[best] - free(best)
+        c = rec.contacts[best]
+        force = sum(float(f) for link1, kind, f in zip(c["link"], c["kind"], c["force"], strict=True)
+                    if int(kind) == POST and int(link1) - 1 == e.link)
+        rows.append(ContactRow(e, float(t[best]), force, tuple(float(x) for x in dtau),
+                               tuple(float(x) for x in effort[best] - free(best))))
+    return rows
+
+
 def run_case(case: Case, noise: LoadNoise | None = None, settings: ProprioSettings | None = None,
-             lab: bool = True) -> CaseResult:
-    """Simulate one case and measure proprioceptive (and lab) detection against the World's contacts."""
+             lab: bool = True, contacts: bool = False) -> CaseResult:
+    """Simulate one case and measure proprioceptive (and lab) detection against the World's contacts
+    (``contacts``: also each contact's torque change and the register's view of it, contact_rows)."""
     import time
 
     robot = load_robot()
@@ -168,8 +219,10 @@ def run_case(case: Case, noise: LoadNoise | None = None, settings: ProprioSettin
     events = true_events(rec, arena.posts)
     loads = LoadRegisterModel.for_robot(robot, noise, seed=case.seed * 7919 + len(case.gait))
     proprio = ProprioPerception(robot, settings)
+    effort = np.array([loads.effort_nm(rec.joint_torque[k], robot.actuator.torque_limit)
+                       for k in range(len(rec.contacts))])
     t0 = time.perf_counter()
-    pp, trace = feed_proprio(robot, proprio, loads, rec, drive)
+    pp, trace = feed_proprio(proprio, effort, rec, drive)
     wall = time.perf_counter() - t0
     latency: dict[str, list[float | None]] = {}
     false: dict[str, int] = {}
@@ -182,22 +235,21 @@ def run_case(case: Case, noise: LoadNoise | None = None, settings: ProprioSettin
                         for k in range(len(rec.contacts))]
         latency["lab"], false["lab"] = score(events, lab_percepts)
     n = len(rec.contacts)
+    rows = contact_rows(rec, events, effort, proprio.statics) if contacts else []
     return CaseResult(case, n, float(rec.t[-1] - rec.t[0]) / case.period_s, events, latency, false,
-                      proprio_s=wall, trace=trace)
+                      proprio_s=wall, trace=trace, contacts=rows)
 
 
-def feed_proprio(robot: Robot, proprio: ProprioPerception, loads: LoadRegisterModel, rec: TrialRecord,
-                 drive: ShapeDrive) -> tuple[list[Percept], list[tuple[float, str, Evidence | None]]]:
-    """Percepts of every step (goal = the gait's angles, position in ticks, load through the register)
-    and each update's evidence (for :func:`replay`)."""
-    assert rec.joint_torque is not None
+def feed_proprio(proprio: ProprioPerception, effort: np.ndarray, rec: TrialRecord, drive: ShapeDrive
+                 ) -> tuple[list[Percept], list[tuple[float, str, Evidence | None]]]:
+    """Percepts of every step (goal = the gait's angles, position in ticks, ``effort`` (steps, J) the
+    present load read through the register, N m) and each update's evidence (for :func:`replay`)."""
     out, trace = [], []
     for k in range(len(rec.contacts)):
         t = float(rec.t[k + 1])
         goal = drive.angles(np.array(t))
         position = np.rint(rec.r[k + 1] / RAD_PER_TICK) * RAD_PER_TICK
-        load = loads.effort_nm(rec.joint_torque[k], robot.actuator.torque_limit)
-        out.append(proprio.update(t, goal, position, load))
+        out.append(proprio.update(t, goal, position, effort[k]))
         trace.append((t, proprio.last_kind, proprio.last_evidence))
     return out, trace
 
@@ -205,7 +257,7 @@ def feed_proprio(robot: Robot, proprio: ProprioPerception, loads: LoadRegisterMo
 def replay(trace: Sequence[tuple[float, str, Evidence | None]], settings: ProprioSettings) -> list[Percept]:
     """The percepts ProprioPerception would give with other decision settings, from recorded evidence
     (the evidence's own figures -- noise, floor, points -- stay those of the run)."""
-    tracker = ContactTracker(settings.confirm, settings.window)
+    tracker = ContactTracker(settings.confirm, settings.window, settings.gain)
     out = []
     for t, kind, ev in trace:
         if kind == "reset":
@@ -244,19 +296,33 @@ def cases(arenas: Sequence[str], seeds: Sequence[int], gaits: Sequence[str], cyc
     return out
 
 
-def _run(case: Case, noise: LoadNoise | None, lab: bool, settings: ProprioSettings | None) -> CaseResult:
-    return run_case(case, noise, settings, lab=lab)
+def _run(case: Case, noise: LoadNoise | None, lab: bool, settings: ProprioSettings | None,
+         contacts: bool) -> CaseResult:
+    return run_case(case, noise, settings, lab=lab, contacts=contacts)
 
 
 def run_cases(items: Sequence[Case], noise: LoadNoise | None = None, jobs: int = 1, lab: bool = True,
-              settings: ProprioSettings | None = None) -> list[CaseResult]:
-    return map_ordered(partial(_run, noise=noise, lab=lab, settings=settings), items, workers=jobs,
-                       label="sim-detect")
+              settings: ProprioSettings | None = None, contacts: bool = False) -> list[CaseResult]:
+    return map_ordered(partial(_run, noise=noise, lab=lab, settings=settings, contacts=contacts), items,
+                       workers=jobs, label="sim-detect")
 
 
 def isolated(e: Event, events: Sequence[Event], window_s: float = WINDOW_S) -> bool:
     """No other contact of the body while this one starts (within window_s after its start)."""
     return not any(o is not e and o.t0 <= e.t0 + window_s and o.t1 >= e.t0 for o in events)
+
+
+#: A contact whose post normal is within 25 degrees of the link axis is frontal (a post ahead of the head
+#: tip): its side is the sign of a lateral force under a tenth of the whole, which the torques hardly carry.
+FRONTAL_AXIAL = 0.9
+#: The weakest and the shortest contact counted as clean (N, s): below them a contact is a tap.
+CLEAN_PEAK_N = 0.5
+CLEAN_DURATION_S = 0.05
+
+
+def clean(e: Event, events: Sequence[Event], window_s: float = WINDOW_S) -> bool:
+    """A contact the torques can attribute: isolated, not frontal, CLEAN_PEAK_N for CLEAN_DURATION_S."""
+    return not categories(e, events, window_s)
 
 
 def _rate(lat: Sequence[float | None]) -> float | None:
@@ -281,6 +347,8 @@ def summarize(results: Sequence[CaseResult], links: Sequence[int] = LINKS_OF_INT
                    if e.link in links]
             alone = [x for r in rows for e, x in zip(r.events, r.latency.get(src, []), strict=True)
                      if e.link in links and isolated(e, r.events)]
+            tidy = [x for r in rows for e, x in zip(r.events, r.latency.get(src, []), strict=True)
+                    if e.link in links and clean(e, r.events)]
             lat_all = [x for r in rows for x in r.latency.get(src, [])]
             hits = sorted(x for x in lat if x is not None)
             fa = sum(r.false_alarms.get(src, 0) for r in rows)
@@ -291,6 +359,10 @@ def summarize(results: Sequence[CaseResult], links: Sequence[int] = LINKS_OF_INT
                 "detection_rate_all_links": _rate(lat_all),
                 "events_isolated": len(alone),
                 "detection_rate_isolated": _rate(alone),
+                "events_clean": len(tidy),
+                "detection_rate_clean": _rate(tidy),
+                "events_frontal": sum(e.link in links and e.axial > FRONTAL_AXIAL
+                                      for r in rows for e in r.events),
                 "events_all_links": len(lat_all),
                 "latency_median_s": float(np.median(hits)) if hits else None,
                 "latency_p90_s": float(np.percentile(hits, 90)) if hits else None,
@@ -307,6 +379,39 @@ def summarize(results: Sequence[CaseResult], links: Sequence[int] = LINKS_OF_INT
                      "false_alarms": r.false_alarms,
                      "detected": {s: sum(x is not None for x in v) for s, v in r.latency.items()}}
                     for r in results]
+    return out
+
+
+def categories(e: Event, events: Sequence[Event], window_s: float = WINDOW_S) -> list[str]:
+    """Why a contact may be hard to attribute: overlap (another contact on as it starts), frontal (a post
+    ahead of the head tip), short (under CLEAN_DURATION_S), weak (under CLEAN_PEAK_N); none = clean."""
+    out = []
+    if not isolated(e, events, window_s):
+        out.append("overlap")
+    if e.axial > FRONTAL_AXIAL:
+        out.append("frontal")
+    if e.t1 - e.t0 < CLEAN_DURATION_S:
+        out.append("short")
+    if e.peak_n < CLEAN_PEAK_N:
+        out.append("weak")
+    return out
+
+
+def contact_table(results: Sequence[CaseResult], links: Sequence[int] = LINKS_OF_INTEREST
+                  ) -> list[dict[str, Any]]:
+    """The per-contact rows of the results (run_case with contacts=True) on ``links``, for --contacts."""
+    out = []
+    for r in results:
+        lat = r.latency.get("proprioceptive", [None] * len(r.contacts))
+        for row, x in zip(r.contacts, lat, strict=True):
+            e = row.event
+            if e.link not in links:
+                continue
+            out.append({"arena": r.case.arena, "seed": r.case.seed, "gait": r.case.gait, "t0": e.t0,
+                        "duration_s": e.t1 - e.t0, "i0": e.link + 1, "side": e.side, "peak_n": e.peak_n,
+                        "t": row.t, "force_n": row.force_n, "dtau_nm": list(row.dtau_nm),
+                        "register_nm": list(row.register_nm), "categories": categories(e, r.events),
+                        "latency_s": x})
     return out
 
 
