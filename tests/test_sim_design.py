@@ -58,3 +58,29 @@ def test_design_and_test_seeds_are_kept_apart() -> None:
         ds.test("x", np.zeros((5, 2)), "sparse_posts", [1000, 1001], [], TINY, HERE)
     with pytest.raises(ds.DesignError, match="unknown library gait"):
         ds.test("x", np.zeros((5, 2)), "sparse_posts", [0, 1], ["nope"], TINY, HERE)
+
+
+def test_a_test_reuses_the_per_seed_values_of_an_earlier_one_only_when_they_apply(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    table = ds.candidate_table(ds.start_vector("travelling_wave", 3), 3, ds.joint_limit())
+    first = ds.test("x", table, "sparse_posts", [0, 1], ["sparse_ellipse"], TINY, HERE, resamples=100)
+    known = ds.reusable(first, "sparse_posts", TINY)
+    assert set(known) == {"sparse_ellipse"}
+    ran: list[str] = []
+    real = ds.run_trial
+
+    def counted(spec, settings, evaluator=None):  # type: ignore[no-untyped-def]
+        ran.append(spec.gait)
+        return real(spec, settings, evaluator)
+
+    monkeypatch.setattr(ds, "run_trial", counted)
+    again = ds.test("x", table, "sparse_posts", [0, 1], ["sparse_ellipse"], TINY, HERE, resamples=100,
+                    known=known)
+    assert ran == ["x", "x"] and again["reused"] == ["sparse_ellipse"]
+    same = [k for k in first if k != "reused"]
+    assert {k: again[k] for k in same} == {k: first[k] for k in same}
+    with pytest.raises(ds.DesignError, match="nothing to reuse"):
+        ds.reusable(first, "sparse_posts", Settings(cycles=2, steps_per_cycle=12, jobs=1, progress=False))
+    first["digests"]["sparse_ellipse"] = "changed"  # another definition of the gait: run again
+    assert ds.reusable(first, "sparse_posts", TINY) == {}

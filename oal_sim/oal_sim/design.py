@@ -30,6 +30,8 @@ DESIGN_SEED_BASE = 1000
 #: CMA-ES's value for a candidate with a failed (jammed) trial: worse than any gait that moves
 #: (displacements are a fraction of a body length per cycle).
 INFEASIBLE = 10.0
+#: Test-result keys kept in the `--out` record only, not in the library entry (per-seed values).
+RECORD_ONLY = ("per_seed_bl", "reused", "digests", "trial")
 SAMPLES = 101  # table samples of a designed gait (as the optimized library's tables)
 FS = 0.5  # the serpenoid spatial frequency of the shape space (the robot's gaits)
 
@@ -177,8 +179,7 @@ class Design:
             "sigma0_rad": s.sigma0,
             "cma_seed": s.cma_seed,
             "harmonics": s.harmonics,
-            "trial": {k: v for k, v in asdict(s.trial).items() if k in ("cycles", "period_s",
-                                                                        "steps_per_cycle", "ground")},
+            "trial": _trial_record(s.trial),
             "design_mean_bl": self.design_mean_bl,
             "start_design_mean_bl": self.start_mean_bl,
             "candidates": self.evaluations,
@@ -261,23 +262,29 @@ def test(
     *,
     resamples: int = RESAMPLES,
     progress: bool | None = None,
+    known: dict[str, dict[int, float | None]] | None = None,
 ) -> dict[str, Any]:
     """The gait of ``table`` and each library gait of ``against`` on the test seeds (the study's
     seeds: arena layouts and start phases); the mean and 95 % bootstrap interval of the designed
-    gait and the paired differences (designed - other) on the seeds where both ran."""
+    gait and the paired differences (designed - other) on the seeds where both ran. ``known``: per
+    seed values of library gaits already run under these settings (`reusable`), not run again.
+    The result's ``per_seed_bl`` holds every gait's per-seed values (None: the trial failed)."""
     if any(k >= DESIGN_SEED_BASE or k < 0 for k in test_seeds) or len(set(test_seeds)) < 2:
         raise DesignError(f"test seeds must be >= 2 distinct study seeds in 0..{DESIGN_SEED_BASE - 1}")
     unknown = [g for g in against if g not in load_gaits()]
     if unknown:
         raise DesignError(f"unknown library gait(s) to test against: {unknown}")
+    known = {g: v for g, v in (known or {}).items() if g in against and set(test_seeds) <= set(v)}
+    run = [g for g in against if g not in known]
     tab = _as_tuple(table)
     tasks = [TableTrial(name, tab, trial_spec(name, arena, k)) for k in test_seeds]
-    tasks += [TableTrial(g, None, trial_spec(g, arena, k)) for g in against for k in test_seeds]
+    tasks += [TableTrial(g, None, trial_spec(g, arena, k)) for g in run for k in test_seeds]
     rows = pool.map(partial(run_table_trial, settings=trial), tasks, label=f"test {name} on {arena}",
                     progress=progress)
     n = len(test_seeds)
     per = {g: dict(zip(test_seeds, (_value(r) for r in rows[i * n : (i + 1) * n]), strict=True))
-           for i, g in enumerate([name, *against])}
+           for i, g in enumerate([name, *run])}
+    per.update({g: {k: v[k] for k in test_seeds} for g, v in known.items()})
     ours = {k: v for k, v in per[name].items() if v is not None}
     if len(ours) < 2:
         raise DesignError(f"{name} ran on fewer than 2 of the {n} test seeds of {arena}")
@@ -302,7 +309,37 @@ def test(
         "resamples": resamples,
         "against": vs,
         "beats_all": all(v["beats"] for v in vs.values()),
+        "per_seed_bl": {g: {str(k): v for k, v in per[g].items()} for g in [name, *against]},
+        "reused": sorted(known),
+        "digests": {g: gait_digest(g) for g in against},
+        "trial": _trial_record(trial),
     }
+
+
+def _trial_record(trial: Settings) -> dict[str, Any]:
+    """The trial settings that change a trial's outcome."""
+    keep = ("cycles", "period_s", "steps_per_cycle", "ground")
+    return {k: v for k, v in asdict(trial).items() if k in keep}
+
+
+def gait_digest(name: str) -> str:
+    """A digest of a library gait's joint angles (256 phases): per-seed values are reused only for
+    the same gait."""
+    q = np.asarray(find_gait(name).evaluator().joint_angles(np.arange(256) / 256.0), dtype=float)
+    return hashlib.sha1(np.ascontiguousarray(q).tobytes()).hexdigest()[:12]
+
+
+def reusable(record: dict[str, Any], arena: str, trial: Settings) -> dict[str, dict[int, float | None]]:
+    """Per-seed test values of the library gaits in an earlier `oal design --out` record that were
+    run in the same arena type under the same trial settings and whose definitions are unchanged."""
+    if record.get("arena") != arena or record.get("trial") != _trial_record(trial):
+        raise DesignError(
+            f"the earlier test record is of {record.get('arena')!r} with trial {record.get('trial')}, "
+            f"not {arena!r} with {_trial_record(trial)}: nothing to reuse"
+        )
+    per, digests = record.get("per_seed_bl", {}), record.get("digests", {})
+    return {g: {int(k): (None if v is None else float(v)) for k, v in per[g].items()}
+            for g in digests if g in per and g in load_gaits() and digests[g] == gait_digest(g)}
 
 
 def library_entry(name: str, d: Design, result: dict[str, Any], command: str) -> dict[str, Any]:
@@ -326,8 +363,8 @@ def library_entry(name: str, d: Design, result: dict[str, Any], command: str) ->
         "n_yaw_joints": raw.n_yaw_joints,
         "fs": raw.fs,
         "shape": {"table": {"space": "shape", "samples": np.asarray(d.table).tolist()}},
-        "evaluation": {"method": "arena-distribution design, quasi-static simulator", **result,
-                       "design": d.record()},
+        "evaluation": {"method": "arena-distribution design, quasi-static simulator",
+                       **{k: v for k, v in result.items() if k not in RECORD_ONLY}, "design": d.record()},
     }
 
 

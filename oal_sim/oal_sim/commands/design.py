@@ -57,6 +57,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    "config/gaits/optimized.yaml)")
     p.add_argument("--out", metavar="FILE", help="write the gait-library entry (table, design and test "
                    "record) as JSON")
+    p.add_argument("--reuse", metavar="FILE", help="an earlier --out file: its library gaits' per-seed "
+                   "test values (same arena type, trial settings and gait definitions) are not run again")
     p.add_argument("--json", action="store_true", help="print the record as JSON")
     p.set_defaults(func=run)
 
@@ -66,7 +68,16 @@ def run(args: argparse.Namespace) -> int:
 
     from oal_description.cluster import ClusterError, runner
     from oal_gait.gaits.library import GaitLibraryError, load_gaits
-    from oal_sim.design import DesignError, DesignSettings, design, library_entry, test, write_entry
+    from oal_sim.design import (
+        RECORD_ONLY,
+        DesignError,
+        DesignSettings,
+        design,
+        library_entry,
+        reusable,
+        test,
+        write_entry,
+    )
     from oal_sim.study import Settings
 
     if args.cycles < 1 or args.steps_per_cycle < 8 or args.resamples < 100:
@@ -93,10 +104,17 @@ def run(args: argparse.Namespace) -> int:
         f"--cycles {args.cycles} --steps-per-cycle {args.steps_per_cycle} --against {','.join(against)}"
     )
     try:
+        known = None
+        if args.reuse:
+            try:
+                earlier = json.loads(Path(args.reuse).read_text())["test"]
+            except (OSError, ValueError, KeyError, TypeError) as exc:
+                raise DesignError(f"--reuse {args.reuse}: not an `oal design --out` file ({exc})") from None
+            known = reusable(earlier, args.arena, trial)
         with runner(workers, scheduler=scheduler, label="oal design") as pool:
             d = design(settings, pool, progress)
             result = test(name, d.table, args.arena, args.test_seeds, against, trial, pool,
-                          resamples=args.resamples, progress=progress)
+                          resamples=args.resamples, progress=progress, known=known)
         entry = library_entry(name, d, result, command)
         if args.write:
             write_entry(Path(args.write), entry)
@@ -106,7 +124,9 @@ def run(args: argparse.Namespace) -> int:
     record = {"name": name, "command": command, **entry["evaluation"]}
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(json.dumps(entry, indent=2))  # the library entry, as --write puts it
+        # the library entry, as --write puts it, and the per-seed test values (for --reuse)
+        extra = {k: v for k, v in result.items() if k in RECORD_ONLY}
+        Path(args.out).write_text(json.dumps({**entry, "test": {"arena": args.arena, **extra}}, indent=2))
     if args.json:
         print(json.dumps(record, indent=2))
     else:
