@@ -84,3 +84,30 @@ def test_a_test_reuses_the_per_seed_values_of_an_earlier_one_only_when_they_appl
         ds.reusable(first, "sparse_posts", Settings(cycles=2, steps_per_cycle=12, jobs=1, progress=False))
     first["digests"]["sparse_ellipse"] = "changed"  # another definition of the gait: run again
     assert ds.reusable(first, "sparse_posts", TINY) == {}
+
+
+def test_writing_an_entry_keeps_every_other_gaits_text(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """`--write` replaces or appends the entry's own lines only (the library export once re-wrapped
+    the one-line validity entries that `oal validity --write` replaces)."""
+    import yaml
+
+    from oal_description.configdir import config_dir
+    from oal_gait.gaits.library import load_library
+
+    source = config_dir() / "gaits" / "optimized.yaml"
+    file = tmp_path / "optimized.yaml"
+    file.write_text(source.read_text())
+    entry = {**next(g for g in yaml.safe_load(source.read_text())["gaits"] if g["name"] == "arena_dense"),
+             "name": "arena_probe"}
+    ds.write_entry(file, entry)
+    assert file.read_text().startswith(source.read_text())
+    ds.write_entry(file, {**entry, "description": "again"})  # the same name: replaced where it is
+    ds.write_entry(file, {**entry, "name": "arena_dense", "description": "moved?"})
+    text = file.read_text()
+    assert text.count("- name: arena_probe") == 1 and text.count("- name: arena_dense") == 1
+    lib = load_library(file)
+    names = [g.name for g in lib.gaits]
+    assert names[-1] == "arena_probe" and names.index("arena_dense") < names.index("arena_probe")
+    assert lib.get("arena_dense").description == "moved?"
+    before = source.read_text().split("- name: arena_dense")[0]
+    assert text.startswith(before) and "validity: {min_period_s: 16.0" in before

@@ -369,20 +369,39 @@ def library_entry(name: str, d: Design, result: dict[str, Any], command: str) ->
 
 
 def write_entry(file: Path, entry: dict[str, Any]) -> None:
-    """Put ``entry`` into the gait library file (replacing a gait of the same name)."""
+    """Put ``entry`` into the gait library file (replacing a gait of the same name in place, else at
+    the end). Only the entry's own lines are written: the other gaits keep their text (comments,
+    one-line ``validity`` entries that `oal validity --write` replaces), checked by reading back."""
     import yaml
 
-    text = file.read_text()
-    lines = text.splitlines()
-    lead = next((i for i, line in enumerate(lines) if not line.startswith("#")), len(lines))
-    header = "".join(line + "\n" for line in lines[:lead])
-    data = yaml.safe_load(text)
-    gaits = [g for g in data["gaits"] if g["name"] != entry["name"]] + [entry]
-    data = {**data, "gaits": gaits}
     from oal_gait.gaits.library import parse_library
 
-    parse_library(data, file)  # refuse to write what the library would not read
-    file.write_text(header + yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=100))
+    text = file.read_text()
+    data = yaml.safe_load(text)
+    names = [g["name"] for g in data["gaits"]]
+    lines = text.splitlines(keepends=True)
+    starts = [i for i, line in enumerate(lines) if line.startswith("- name: ")]
+    if len(starts) != len(names):
+        raise DesignError(f"{file}: expected each of its {len(names)} gaits to start with a '- name:' line "
+                          f"at column 0, found {len(starts)}: write the entry by hand")
+    block = yaml.safe_dump([entry], sort_keys=False, default_flow_style=None, width=100)
+    if entry["name"] in names:
+        i = names.index(entry["name"])
+        end = starts[i + 1] if i + 1 < len(starts) else len(lines)
+        lines[starts[i] : end] = [block]
+    else:
+        if lines and not lines[-1].endswith("\n"):
+            lines[-1] += "\n"
+        lines.append(block)
+    out = "".join(lines)
+    back = yaml.safe_load(out)
+    want = [entry if g["name"] == entry["name"] else g for g in data["gaits"]]
+    want += [] if entry["name"] in names else [entry]
+    if back != {**data, "gaits": yaml.safe_load(yaml.safe_dump(want, sort_keys=False))}:
+        raise DesignError(f"{file}: the entry {entry['name']!r} does not read back as written (aliases or "
+                          "a key after the gaits list?): write it by hand")
+    parse_library(back, file)  # refuse to write what the library would not read
+    file.write_text(out)
 
 
 def with_trial(settings: DesignSettings, **trial: Any) -> DesignSettings:
