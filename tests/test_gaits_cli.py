@@ -86,6 +86,33 @@ def test_show_json_gives_the_joint_angles_of_the_definition():
     assert max(info["peak_abs_rad"]) <= 1.5708
 
 
+#: the gaits `oal design --write` put into the optimized library (issue 21: arena_sparse, arena_dense)
+ARENA_DESIGNED = [
+    g["name"]
+    for g in yaml.safe_load((config_dir() / "gaits" / "optimized.yaml").read_text())["gaits"]
+    if g["name"].startswith("arena_")
+]
+ARENA_OF = {"arena_sparse": "sparse_posts", "arena_dense": "dense_posts"}
+
+
+@pytest.mark.parametrize("name", ARENA_DESIGNED)
+def test_show_json_gives_an_arena_designed_gaits_test_seed_figures(name):
+    """The arena-designed gaits (oal design) carry their test on study seeds apart from the design
+    seeds: mean within its interval, and "beats" exactly when the paired interval is above 0."""
+    out = oal("gaits", "show", name, "--samples", "3", "--json")
+    assert out.returncode == 0, out.stderr
+    ev = json.loads(out.stdout)["evaluation"]
+    assert ev["arena"] == ARENA_OF.get(name, ev["arena"])
+    seeds, design = ev["test_seeds"], ev["design"]["design_seeds"]
+    assert len(seeds) >= 50 and max(seeds) < 1000 <= min(design)
+    assert ev["ci95"][0] <= ev["mean_bl"] <= ev["ci95"][1]
+    for v in ev["against"].values():
+        lo, hi = v["difference_ci95"]
+        assert lo <= v["difference_bl"] <= hi and v["beats"] == (lo > 0)
+    assert ev["beats_all"] == all(v["beats"] for v in ev["against"].values())
+    assert "per_seed_bl" not in ev  # the per-seed values stay in the `oal design --out` record
+
+
 def test_show_errors_are_clear():
     out = oal("gaits", "show", "nope")
     assert out.returncode == 2 and "unknown gait 'nope'" in out.stderr and "sparse_ellipse" in out.stderr
