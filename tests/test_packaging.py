@@ -59,6 +59,7 @@ PIP_ONLY = {
     "mujoco": "mujoco-core",
     # issue 21: rosdep keys not looked up (rosdistro is not reachable here): pip, as requirements.txt
     "distributed": "distributed",
+    "dask": "dask",  # dask.config (the local cluster's quiet settings), pinned as dask[distributed]
     "tqdm": "tqdm",
     "numba": "numba",
     "cma": "cma",
