@@ -32,7 +32,7 @@ from oal_gait.obstacles.cycle_frames import cycle_in_frame, fields_in_frame
 from oal_gait.obstacles.one_post import CycleError, lattice_cycle
 from oal_gait.obstacles.post_model import PostFields, dense_displacement
 from oal_gait.obstacles.refine import Refined, default_seeds, refine
-from oal_gait.obstacles.reproduce import TOLERANCES, Study, _axis_gap_to_diagonal, _claim, robot_joint_limits
+from oal_gait.obstacles.reproduce import TOLERANCES, Study, _claim, ellipse_claims, robot_joint_limits
 from oal_gait.obstacles.templates import EllipseFit, moment_ellipse
 
 #: The frames `oal reproduce` can put side by side.
@@ -190,26 +190,10 @@ def frame_claims(study: Study, frames: list[str], refined: bool = False) -> list
             )
         else:
             detail = f"{where}; left and right effective paths of i0 = 1 together, {eff} per side"
-            out += [
-                _claim(
-                    "C3_ellipse_flatness",
-                    "C3: effective head-contact gaits fit an ellipse of flatness ~0.5",
-                    0.5,
-                    round(fit.flatness, 4),
-                    abs(fit.flatness - 0.5) <= tol_f,
-                    f"+-{tol_f}",
-                    detail,
-                ),
-                _claim(
-                    "C3_ellipse_orientation",
-                    "C3: ... oriented at ~pi/4",
-                    round(math.pi / 4, 4),
-                    round(fit.orientation_rad, 4),
-                    _axis_gap_to_diagonal(fit.orientation_rad) <= tol_o,
-                    f"+-{tol_o:.3f} rad (axis angles mod pi)",
-                    detail,
-                ),
-            ]
+            out += ellipse_claims(
+                ("C3_ellipse_flatness", "C3: effective head-contact gaits fit an ellipse of flatness ~0.5"),
+                ("C3_ellipse_orientation", "C3: ... oriented at ~pi/4"), fit, tol_f, tol_o, detail,
+            )
         if refined:
             r, rfit = study.exact_template() if view.offset is None else refined_in_frame(study, view.offset)
             detail = (
@@ -217,26 +201,11 @@ def frame_claims(study: Study, frames: list[str], refined: bool = False) -> list
                 f"{frame}: {r.cycle.forward_bl:+.4f} BL, turn {r.cycle.turn_rad:+.3f} rad per cycle, from "
                 f"{r.seed}"
             )
-            out += [
-                _claim(
-                    "C3_ellipse_flatness_exact",
-                    "C3: the best head-contact gait on the exact motion is an ellipse of flatness ~0.5",
-                    0.5,
-                    round(rfit.flatness, 4),
-                    abs(rfit.flatness - 0.5) <= tol_f,
-                    f"+-{tol_f}",
-                    detail,
-                ),
-                _claim(
-                    "C3_ellipse_orientation_exact",
-                    "C3: ... oriented at ~pi/4",
-                    round(math.pi / 4, 4),
-                    round(rfit.orientation_rad, 4),
-                    _axis_gap_to_diagonal(rfit.orientation_rad) <= tol_o,
-                    f"+-{tol_o:.3f} rad (axis angles mod pi)",
-                    detail,
-                ),
-            ]
+            out += ellipse_claims(
+                ("C3_ellipse_flatness_exact",
+                 "C3: the best head-contact gait on the exact motion is an ellipse of flatness ~0.5"),
+                ("C3_ellipse_orientation_exact", "C3: ... oriented at ~pi/4"), rfit, tol_f, tol_o, detail,
+            )
         phis, disp = view.dense_sweep()
         j = int(np.argmax(disp))
         out.append(

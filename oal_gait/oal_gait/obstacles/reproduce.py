@@ -303,6 +303,21 @@ def _axis_gap_to_diagonal(angle: float) -> float:
     return abs((angle - math.pi / 4 + math.pi / 2) % math.pi - math.pi / 2)
 
 
+def ellipse_claims(
+    flatness: tuple[str, str], orientation: tuple[str, str], fit: Any, tol_f: float, tol_o: float,
+    detail: str,
+) -> list[dict[str, Any]]:
+    """The paper's two ellipse claims (flatness ~0.5, oriented at ~pi/4) of a fitted ellipse; each
+    (id, text)."""
+    return [
+        _claim(flatness[0], flatness[1], 0.5, round(fit.flatness, 4), abs(fit.flatness - 0.5) <= tol_f,
+               f"+-{tol_f}", detail),
+        _claim(orientation[0], orientation[1], round(math.pi / 4, 4), round(fit.orientation_rad, 4),
+               _axis_gap_to_diagonal(fit.orientation_rad) <= tol_o, f"+-{tol_o:.3f} rad (axis angles mod pi)",
+               detail),
+    ]
+
+
 def _claim(
     cid: str, text: str, paper: Any, ours: Any, holds: bool, tolerance: str, detail: str = ""
 ) -> dict[str, Any]:
@@ -473,30 +488,12 @@ def claims(study: Study) -> list[dict[str, Any]]:
             )
         )
     else:
-        out.append(
-            _claim(
-                "ellipse_flatness",
-                "effective head-contact gaits fit an ellipse of flatness ~0.5",
-                0.5,
-                round(fit.flatness, 4),
-                abs(fit.flatness - 0.5) <= tol_f,
-                f"+-{tol_f}",
-                f"left and right effective paths of i0 = 1 together, {counts[1]} per side",
-            )
-        )
-        d_or = _axis_gap_to_diagonal(fit.orientation_rad)
-        out.append(
-            _claim(
-                "ellipse_orientation",
-                "fitted ellipse oriented at ~pi/4 from the w1 axis",
-                round(math.pi / 4, 4),
-                round(fit.orientation_rad, 4),
-                d_or <= tol_o,
-                f"+-{tol_o:.3f} rad (axis angles mod pi)",
-            )
+        out += ellipse_claims(
+            ("ellipse_flatness", "effective head-contact gaits fit an ellipse of flatness ~0.5"),
+            ("ellipse_orientation", "fitted ellipse oriented at ~pi/4 from the w1 axis"), fit, tol_f, tol_o,
+            f"left and right effective paths of i0 = 1 together, {counts[1]} per side",
         )
     refined, rfit = study.exact_template()
-    d_or_x = _axis_gap_to_diagonal(rfit.orientation_rad)
     rc = refined.cycle
     exact_detail = (
         f"ellipse fitted to the refined head-contact gait (left post, Fourier, {refined.gait.harmonics} "
@@ -508,27 +505,11 @@ def claims(study: Study) -> list[dict[str, Any]]:
             else f"; the lattice fit: flatness {fit.flatness:.3f}, orientation {fit.orientation_rad:.3f} rad"
         )
     )
-    out.append(
-        _claim(
-            "ellipse_flatness_exact",
-            "the best head-contact gait on the exact motion is an ellipse of flatness ~0.5",
-            0.5,
-            round(rfit.flatness, 4),
-            abs(rfit.flatness - 0.5) <= tol_f,
-            f"+-{tol_f}",
-            exact_detail,
-        )
-    )
-    out.append(
-        _claim(
-            "ellipse_orientation_exact",
-            "the best head-contact gait on the exact motion is oriented at ~pi/4",
-            round(math.pi / 4, 4),
-            round(rfit.orientation_rad, 4),
-            d_or_x <= tol_o,
-            f"+-{tol_o:.3f} rad (axis angles mod pi)",
-            exact_detail,
-        )
+    out += ellipse_claims(
+        ("ellipse_flatness_exact",
+         "the best head-contact gait on the exact motion is an ellipse of flatness ~0.5"),
+        ("ellipse_orientation_exact", "the best head-contact gait on the exact motion is oriented at ~pi/4"),
+        rfit, tol_f, tol_o, exact_detail,
     )
     sweep = study.fs_sweep()
     tol_fs = TOLERANCES["fs_abs"]
