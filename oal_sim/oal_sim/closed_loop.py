@@ -31,7 +31,7 @@ from oal_description.robot import Robot
 from oal_driver.mock.load_register import LoadRegisterModel, load_noise
 from oal_gait.gaits.library import find_gait
 from oal_gait.gaits.schedule import GaitSchedule, Motion
-from oal_sim.lookahead import LookaheadSettings, QuasiStaticPredictor
+from oal_sim.lookahead import LookaheadSettings, QuasiStaticPredictor, step_schedule
 from oal_sim.world import TrialRecord, World
 
 
@@ -144,8 +144,7 @@ def run_closed_loop(world: World, controller: Controller, cfg: ClosedLoopConfig)
     tick, clock = None, 0.0
     for k in range(n):
         ta, tb = float(times[k]), float(times[k + 1])
-        sa, sm, sb = sched.sample(ta), sched.sample(0.5 * (ta + tb)), sched.sample(tb)
-        res = world.step(sm.positions, sm.velocities, dt, r_start=sa.positions, r_end=sb.positions)
+        res, sb = step_schedule(world, sched, ta, tb, dt)
         poses[k + 1], shapes[k + 1], command[k + 1] = world.state.pose, world.state.r, world.state.setpoint
         torque[k], yielding[k] = res.joint_torque_nm, res.yielding
         xis[k], power[k] = res.xi, res.ground_power

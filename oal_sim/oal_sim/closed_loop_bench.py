@@ -28,7 +28,7 @@ from oal_sim.bootstrap import RESAMPLES, Summary, paired_difference, summarize
 from oal_sim.closed_loop import closed_loop_trial
 from oal_sim.cluster import map_ordered
 from oal_sim.study import REACH_BL, STUCK_LAST_CYCLE_BL, PhaseShifted
-from oal_sim.world import ShapeDrive, TrialRecord, World, simulate_gait
+from oal_sim.world import ShapeDrive, TrialRecord, World, is_jam, simulate_gait
 
 ARENAS = ("sparse_posts", "dense_posts", "beyond_reach_posts")
 #: The open-loop gaits: the libraries' distinct gaits (head_contact_right_ellipse is the left one's
@@ -113,8 +113,7 @@ def record_metrics(rec: TrialRecord, body_length: float) -> dict[str, Any]:
     for k in range(rec.cycles):
         k0, k1 = rec.cycle_start_index(k), rec.cycle_start_index(k + 1)
         held = bool(rec.yielding is not None and rec.yielding[k0:k1].any())
-        jam.append(held and math.hypot(d[k, 0], d[k, 1]) < rec.JAM_DISPLACEMENT_BL * body_length
-                   and abs(float(d[k, 2])) < rec.JAM_TURN_RAD)
+        jam.append(is_jam(held, d[k], body_length))
     return {"forward_bl": (d[:, 0] / body_length).tolist(), "turn_rad": d[:, 2].tolist(), "jam": jam}
 
 

@@ -20,8 +20,8 @@ from oal_control.lookahead import Candidate, LookaheadError, PlanState, Predicti
 from oal_description.arena import Arena
 from oal_description.robot import Robot
 from oal_gait.gaits.library import find_gait
-from oal_gait.gaits.schedule import GaitSchedule, Motion
-from oal_sim.world import TrialRecord, World
+from oal_gait.gaits.schedule import GaitSchedule, Motion, Sample
+from oal_sim.world import StepResult, World, is_jam, start_frame_displacement
 
 
 @dataclass(frozen=True)
@@ -100,28 +100,28 @@ class QuasiStaticPredictor:
         start = world.state.pose.copy()
         total, held, last = 0.0, False, start
         for k in range(n):
-            ta, tb = state.t + k * dt, state.t + (k + 1) * dt
-            sa, sm, sb = sched.sample(ta), sched.sample(0.5 * (ta + tb)), sched.sample(tb)
-            res = world.step(sm.positions, sm.velocities, dt, r_start=sa.positions, r_end=sb.positions)
+            res, _ = step_schedule(world, sched, state.t + k * dt, state.t + (k + 1) * dt, dt)
             held = held or bool(res.yielding.any())
             if (k + 1) % spc == 0 or k == n - 1:
-                total += _forward(start, world.state.pose)
+                total += float(start_frame_displacement(start, world.state.pose)[0])
                 last, start = start, world.state.pose.copy()
         self.solves += world.solves - s0
         bl = self.robot.body_length_m
-        d = world.state.pose - last
-        jammed = held and math.hypot(d[0], d[1]) < TrialRecord.JAM_DISPLACEMENT_BL * bl and abs(
-            float(d[2])) < TrialRecord.JAM_TURN_RAD
+        jammed = is_jam(held, start_frame_displacement(last, world.state.pose), bl)
         turn = float(world.state.pose[2] - state.pose[2])
         return Prediction(forward_bl=total / bl / max(self.horizon_cycles, n / spc), turn_rad=turn,
-                          jammed=bool(jammed))
+                          jammed=jammed)
+
+
+def step_schedule(world: World, sched: GaitSchedule, ta: float, tb: float,
+                  dt: float) -> tuple[StepResult, Sample]:
+    """One world step of dt seconds from ta to tb commanded by the schedule (mid-step command, end-step
+    goal), as the batch closed loop and the look-ahead both step; with the schedule's sample at tb."""
+    sa, sm, sb = sched.sample(ta), sched.sample(0.5 * (ta + tb)), sched.sample(tb)
+    return world.step(sm.positions, sm.velocities, dt, r_start=sa.positions, r_end=sb.positions), sb
 
 
 def make_predictor(robot: Robot, post_map: Arena) -> QuasiStaticPredictor:
     """The ``quasistatic`` entry point of ``oal.predictors`` (the controller node loads it by name)."""
     return QuasiStaticPredictor(robot, post_map)
 
-
-def _forward(a: np.ndarray, b: np.ndarray) -> float:
-    """Advance from pose a to pose b along a's heading (m)."""
-    return float(math.cos(a[2]) * (b[0] - a[0]) + math.sin(a[2]) * (b[1] - a[1]))

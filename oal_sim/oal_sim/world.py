@@ -663,6 +663,20 @@ class ShapeDrive:
         return np.asarray(self.amplitude_scale * (de[..., None] * r + e[..., None] * dr))
 
 
+def start_frame_displacement(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Pose b seen from pose a: forward and lateral (m, along and across a's heading), rotation (rad)."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    d = b[:2] - a[:2]
+    return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], b[2] - a[2]])
+
+
+def is_jam(held: bool, d: np.ndarray, body_length: float) -> bool:
+    """The world's jam rule for one cycle of displacement d (start_frame_displacement): a servo held at
+    its torque limit while the body moved under JAM_DISPLACEMENT_BL and turned under JAM_TURN_RAD."""
+    return bool(held and math.hypot(d[0], d[1]) < TrialRecord.JAM_DISPLACEMENT_BL * body_length
+                and abs(float(d[2])) < TrialRecord.JAM_TURN_RAD)
+
+
 @dataclass(frozen=True, eq=False)
 class TrialRecord:
     """A simulated trial: per-step states, contacts, and markers at the mocap rate."""
@@ -698,12 +712,7 @@ class TrialRecord:
             return False
         d = self.displacement_per_cycle()[-1]
         k0 = self.cycle_start_index(self.cycles - 1)
-        held = bool(self.yielding[k0:].any())
-        return (  # a Python bool (the summary is written as JSON)
-            held
-            and math.hypot(d[0], d[1]) < self.JAM_DISPLACEMENT_BL * body_length
-            and abs(float(d[2])) < self.JAM_TURN_RAD
-        )
+        return is_jam(bool(self.yielding[k0:].any()), d, body_length)
 
     def cycle_start_index(self, k: int) -> int:
         """Index of the state at the start of cycle k (t = k T)."""
@@ -714,10 +723,8 @@ class TrialRecord:
         rotation."""
         out = np.zeros((self.cycles, 3))
         for k in range(self.cycles):
-            a, b = self.pose[self.cycle_start_index(k)], self.pose[self.cycle_start_index(k + 1)]
-            c, s = math.cos(a[2]), math.sin(a[2])
-            d = b[:2] - a[:2]
-            out[k] = [c * d[0] + s * d[1], -s * d[0] + c * d[1], b[2] - a[2]]
+            out[k] = start_frame_displacement(self.pose[self.cycle_start_index(k)],
+                                              self.pose[self.cycle_start_index(k + 1)])
         return out
 
     def contact_time_fraction(self) -> float:
