@@ -93,6 +93,34 @@ def test_lookahead_switches_to_the_best_prediction_only_beyond_the_margin():
     assert rev is not None and rev.direction == -1
 
 
+def test_a_lookahead_switch_runs_the_span_it_was_judged_over():
+    """After a switch the next look-ahead decision waits lookahead_hold_cycles (the horizon the switch
+    was judged over): a half-cycle receding horizon would otherwise re-enter a gait at the phase the
+    last switch entered it at, every half cycle, and never run a whole predicted cycle."""
+    arena = load_arena("sparse_posts", ROBOT, seed=1)
+    world = World(ROBOT, arena)
+    for hold, want in ((1.0, [0.0, 24.0, 48.0]), (0.0, [0.0, 8.0, 16.0, 24.0, 32.0])):
+        st = DecisionSettings(planner="lookahead", decisions_per_cycle=2, lookahead_hold_cycles=hold,
+                              lookahead_gaits=("travelling_wave",), lookahead_phases=(0.5,))
+        c = Controller(ROBOT, st, arena, "lab", predictor=_Table({("travelling_wave", 1): 0.3}))
+        made, gait, gphase = [], "head_contact_left_ellipse", 0.0
+        for k in range(-1, 10):  # decision points every half cycle of a 16 s clock
+            t = 8.0 * k
+            c.on_midline(t, world.markers(), True)
+            c.on_gait_state(t, gait, max(k, 0) // 2, 0.5 * (k % 2), True, gait_phase=gphase, direction=1,
+                            period_s=16.0)
+            req = c.decide(t)
+            if req is not None:
+                made.append(t)
+                gait, gphase = req.gait, req.phase_cycles
+            gphase = (gphase + 0.5) % 1.0  # the gait's phase at the next decision point
+        # hold 1: at 8 s held; at 16 s the gait is back at the phase it was entered at (nothing to do);
+        # at 24 s it is re-entered. Hold 0: re-entered at every decision point.
+        assert made[:len(want)] == want
+    with pytest.raises(ControllerError, match="lookahead_hold_cycles"):
+        DecisionSettings(lookahead_hold_cycles=-1.0)
+
+
 def test_lookahead_predicts_what_the_simulator_then_does():
     """The batch closed loop follows the schedule the generator runs; the look-ahead rebuilds it from the
     published state: the chosen candidate's predicted cycle is the cycle the simulator then runs."""

@@ -69,9 +69,11 @@ class DecisionSettings:
     planner: str = "atlas"  # "atlas" (one-post table) or "lookahead" (a predictor simulates candidates)
     lookahead_gaits: tuple[str, ...] = LOOKAHEAD_GAITS  # candidates of the look-ahead
     lookahead_phases: tuple[float, ...] = (0.0, 0.5)  # entry phases (fractions of a cycle) of each
-    lookahead_margin_bl: float = 0.01  # a switch must be predicted this much better than staying
+    lookahead_margin_bl: float = 0.05  # a switch must be predicted this much better than staying
     lookahead_entry: str = "phases"  # "phases": each gait at every lookahead_phases; "nearest": each gait at
     # the one phase whose shape is nearest the body's (the shortest blend)
+    lookahead_hold_cycles: float = 0.0  # a look-ahead switch runs this long (cycles) before the next
+    # look-ahead decision: the span it was judged over (0: decide again at the next decision point)
 
     @classmethod
     def for_planner(cls, planner: str) -> DecisionSettings:
@@ -81,7 +83,7 @@ class DecisionSettings:
 
     def __post_init__(self) -> None:
         for name in ("stale_s", "switch_margin_bl", "jam_penalty_bl", "steer_bl_per_rad", "no_progress_bl",
-                     "recovery_cycles", "frontal_deg"):
+                     "recovery_cycles", "frontal_deg", "lookahead_hold_cycles"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
                 raise ControllerError(f"decision settings: {name} must be a finite number >= 0, got {v!r}")
@@ -155,6 +157,7 @@ class Controller:
         # decision state
         self._frames: list[tuple[int, np.ndarray]] = []  # (tick, marker frame) at decision points (lab)
         self._recover_until: int | None = None
+        self._hold_until: int | None = None  # look-ahead: no decision before this decision point
         self._head_ticks = 0  # proprio: decision points in a row with a head contact
         self._fallback: str | None = NO_PERCEPTION
         self._last: GaitRequest | None = None
@@ -394,7 +397,9 @@ class Controller:
         """Simulate staying, every candidate gait at every entry phase and the running gait reversed
         over the predictor's horizon; switch to the best when it beats staying by the margin."""
         s = self.settings
-        assert self.predictor is not None and self._gait is not None
+        assert self.predictor is not None and self._gait is not None and self._tick is not None
+        if self._hold_until is not None and self._tick < self._hold_until:
+            return None  # the last switch runs the span it was judged over
         state = self._plan_state(t)
         if state is None:
             return None
@@ -412,6 +417,7 @@ class Controller:
         c = cands[best]
         assert c is not None
         what = "the wave reversed" if c.gait == self._gait and c.direction != self._direction else c.gait
+        self._hold_until = self._tick + round(s.lookahead_hold_cycles * s.decisions_per_cycle)
         return self._request(c.gait, c.phase, c.direction,
                              f"look-ahead: {what} predicts {score[best]:+.3f} BL/cycle over "
                              f"{self.predictor.horizon_cycles:g} cycle(s) (staying {stay:+.3f}, "
