@@ -148,7 +148,7 @@ def test_committed_optimized_library_loads_and_is_current():
     ]
     assert names[4:10] == [f"refined_link{i0}_{side}" for i0 in (1, 2, 3) for side in ("left", "right")]
     assert all(n.startswith("arena_") for n in names[10:])  # designed over arena distributions (oal design)
-    assert {"arena_dense"} <= set(names[10:])  # issue 21's names
+    assert {"arena_sparse", "arena_dense"} <= set(names[10:])  # issue 21's names
     every = gaitlib.load_gaits()  # all libraries together: names unique across files
     assert set(names) <= set(every)
     robot = load_robot()

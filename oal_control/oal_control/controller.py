@@ -42,6 +42,7 @@ _ENTRY_GRID = np.arange(64) / 64.0  # gait phases searched for the entry nearest
 LOOKAHEAD_GAITS = (
     "head_contact_left_ellipse", "refined_link1_left", "refined_link1_right", "refined_link2_left",
     "refined_link2_right", "refined_link3_left", "refined_link3_right", "travelling_wave", "sparse_ellipse",
+    "arena_sparse", "arena_dense",
 )
 TWO_PI = 2.0 * math.pi
 NO_PERCEPTION = "open loop, no perception yet"

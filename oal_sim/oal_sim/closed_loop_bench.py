@@ -32,7 +32,8 @@ from oal_sim.world import ShapeDrive, TrialRecord, World, is_jam, simulate_gait
 
 ARENAS = ("sparse_posts", "dense_posts", "beyond_reach_posts")
 #: The open-loop gaits: the libraries' distinct gaits (head_contact_right_ellipse is the left one's
-#: template, the same joint angles, so it is run once) without the lattice tables and the paper's sweeps.
+#: template, the same joint angles, so it is run once) without the lattice tables and the paper's sweeps;
+#: with the gaits designed over arena distributions (issue 21, config/gaits/optimized.yaml).
 OPEN_LOOP_GAITS = (
     "head_contact_left_ellipse",
     "refined_link1_left",
@@ -43,6 +44,8 @@ OPEN_LOOP_GAITS = (
     "refined_link3_right",
     "travelling_wave",
     "sparse_ellipse",
+    "arena_sparse",
+    "arena_dense",
 )
 CONTROLLERS = ("lab", "proprioceptive")
 START_PHASES = (0.0, 0.25, 0.5, 0.75)
