@@ -98,3 +98,83 @@ def test_oal_gaits_show_json_carries_min_period(capsys):
     assert oal_main(["gaits", "show", "travelling_wave", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert "min_period_s" in out and "validity" in out
+
+
+def _rows(gait, fwd_mujoco):
+    q = Motion(0.3, 0.0, 0.1, 0.5)
+    pairs = zip((2, 4, 8, 16), fwd_mujoco, strict=True)
+    return [Row(gait, "--arena free", p, q, Motion(d, 0.0, 0.1, 0.5)) for p, d in pairs]
+
+
+def test_merging_rows_replaces_those_gaits_only_and_names_their_command():
+    from oal_sim.validity import merge, parse_table
+
+    text = (ROOT / "config" / "gaits" / "validity.md").read_text()
+    base = parse_table(text)
+    new = _rows("arena_probe", (0.0, 0.3, 0.3, 0.3)) + _rows("travelling_wave", (0.0, 0.0, 0.3, 0.3))
+    once = merge(text, new, "oal validity --write --gaits arena_probe travelling_wave")
+    t = parse_table(once)
+    assert t.command == base.command and t.notes == [
+        (["arena_probe", "travelling_wave"], "oal validity --write --gaits arena_probe travelling_wave")]
+    kept = [x for x in base.detail if "| travelling_wave |" not in x]
+    assert [x for x in t.detail if "| travelling_wave |" not in x and "| arena_probe |" not in x] == kept
+    tw = [i for i, x in enumerate(t.detail) if "| travelling_wave |" in x]
+    assert tw == [i for i, x in enumerate(base.detail) if "| travelling_wave |" in x]  # in place
+    assert t.detail[-4:] == [x for x in t.detail if "| arena_probe |" in x]  # a new gait: at the end
+    assert "| travelling_wave | 8 |" in t.mins and t.mins[-1] == "| arena_probe | 4 |"
+    twice = parse_table(merge(once, _rows("arena_probe", (0.3,) * 4), "cmd 2"))  # measured again
+    assert twice.notes == [(["travelling_wave"], t.notes[0][1]), (["arena_probe"], "cmd 2")]
+    assert twice.mins[-1] == "| arena_probe | 2 |"
+    with pytest.raises(ValueError, match="another agreement rule"):
+        parse_table(text.replace("<= 0.02 BL", "<= 0.03 BL", 1))
+    with pytest.raises(ValueError, match="3 blocks"):
+        parse_table(text + "\nmore\n")
+
+
+def test_oal_validity_write_gaits_merges_into_a_copy_of_the_config(tmp_path, monkeypatch, capsys):
+    """`--write --gaits`: the table's other rows and the other gaits' text untouched, the named
+    gaits' validity entries written with the command that measured them (the trials faked here)."""
+    import oal_sim.validity as validity
+
+    cfg = tmp_path / "config"
+    shutil.copytree(ROOT / "config", cfg)
+    monkeypatch.setenv("OAL_CONFIG_DIR", str(cfg))
+    table = cfg / "gaits" / "validity.md"
+    before = {f: f.read_text() for f in sorted((cfg / "gaits").glob("*"))}
+    monkeypatch.setattr(validity, "measure", lambda g, p, e, robot=None: Motion(0.3, 0.0, 0.1, 0.5))
+    assert oal_main(["validity", "--write", "--gaits", "arena_sparse", "refined_link1_left"]) == 0
+    cmd = "oal validity --write --gaits arena_sparse refined_link1_left"
+    t = validity.parse_table(table.read_text())
+    assert t.notes == [(["arena_sparse", "refined_link1_left"], cmd)]
+    assert "| arena_sparse | 2 |" in t.mins and "| refined_link1_left | 2 |" in t.mins
+    lib = load_library(cfg / "gaits" / "optimized.yaml")
+    assert lib.get("arena_sparse").validity == {"min_period_s": 2.0, "table": "config/gaits/validity.md",
+                                                "command": cmd}
+    assert lib.get("refined_link1_left").min_period_s == 2.0
+    assert lib.get("refined_link2_left").min_period_s == 4.0  # another gait: as it was
+    for f, old in before.items():
+        if f != table:
+            new = [x for x in f.read_text().splitlines() if "validity:" not in x]
+            assert new == [x for x in old.splitlines() if "validity:" not in x]
+            # arena_sparse's line is new, refined_link1_left's replaced
+            assert f.read_text().count("validity:") == old.count("validity:") + (f.name == "optimized.yaml")
+    with pytest.raises(SystemExit, match="names a gait twice"):
+        oal_main(["validity", "--write", "--gaits", "arena_sparse", "arena_sparse"])
+    with pytest.raises(SystemExit, match="drop --periods"):
+        oal_main(["validity", "--write", "--periods", "4"])
+
+
+def test_a_gait_designed_over_random_arenas_is_checked_on_its_first_test_seed():
+    from oal_description.arena import load_arena
+    from oal_gait.gaits.library import find_gait
+    from oal_sim.study import seed_conditions
+    from oal_sim.validity import design_scenario
+
+    g = find_gait("arena_sparse")
+    sc = design_scenario(g)
+    a_seed, phase, _ = seed_conditions(g.evaluation["test_seeds"][0], True)
+    assert (sc.post_at, sc.arena, sc.seed, sc.start_phase) == (None, "sparse_posts", a_seed, phase)
+    assert sc.label == f"--arena sparse_posts --seed {a_seed} --start-phase {phase:.4f}"
+    assert len(load_arena(sc.arena, seed=sc.seed).posts) > 0
+    assert design_scenario(find_gait("arena_dense")).arena == "dense_posts"
+    assert design_scenario(find_gait("travelling_wave")).label == "--arena free"

@@ -111,3 +111,13 @@ def test_writing_an_entry_keeps_every_other_gaits_text(tmp_path) -> None:  # typ
     assert lib.get("arena_dense").description == "moved?"
     before = source.read_text().split("- name: arena_dense")[0]
     assert text.startswith(before) and "validity: {min_period_s: 16.0" in before
+
+
+def test_against_all_is_every_library_gait_but_the_one_designed() -> None:
+    from oal_gait.gaits.library import load_gaits
+    from oal_sim.commands.design import against_gaits
+
+    got = against_gaits("all", "arena_sparse", False)
+    assert "arena_dense" in got and "arena_sparse" not in got and len(got) == len(load_gaits()) - 1
+    assert against_gaits("a, b", "arena_sparse", False) == ["a", "b"]
+    assert against_gaits(None, "arena_dense", True) == ["travelling_wave"]

@@ -42,7 +42,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--test-seeds", type=_seeds, default=_seeds("0:50"),
                    help="test seeds A:B or a,b (< 1000; default 0:50)")
     p.add_argument("--against", default=None,
-                   help="comma-separated library gaits to test against, or 'all' (default: "
+                   help="comma-separated library gaits to test against, or 'all' (every library gait but "
+                        "NAME; default: "
                         "head_contact_left_ellipse and travelling_wave on sparse, travelling_wave on dense)")
     p.add_argument("--generations", type=int, default=6, help="CMA-ES generations (default 6)")
     p.add_argument("--popsize", type=int, default=8, help="CMA-ES population (default 8)")
@@ -67,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from oal_description.cluster import ClusterError, runner
-    from oal_gait.gaits.library import GaitLibraryError, load_gaits
+    from oal_gait.gaits.library import GaitLibraryError
     from oal_sim.design import (
         RECORD_ONLY,
         DesignError,
@@ -86,12 +87,7 @@ def run(args: argparse.Namespace) -> int:
     dense = args.arena == "dense_posts"
     name = args.name or ("arena_dense" if dense else "arena_sparse")
     start = args.start or ("travelling_wave" if dense else "head_contact_left_ellipse")
-    if args.against == "all":
-        against = [g for g in load_gaits() if not g.startswith("arena_")]
-    elif args.against:
-        against = [g.strip() for g in args.against.split(",") if g.strip()]
-    else:
-        against = ["travelling_wave"] if dense else ["head_contact_left_ellipse", "travelling_wave"]
+    against = against_gaits(args.against, name, dense)
     trial = Settings(cycles=args.cycles, steps_per_cycle=args.steps_per_cycle, jobs=1, progress=False)
     settings = DesignSettings(
         arena=args.arena, start=start, design_seeds=args.design_seeds, generations=args.generations,
@@ -142,6 +138,18 @@ def run(args: argparse.Namespace) -> int:
         if args.write:
             print(f"written into {args.write} as {name}")
     return 0
+
+
+def against_gaits(spec: str | None, name: str, dense: bool) -> list[str]:
+    """The library gaits of ``--against``: 'all' is every library gait but the one designed (the
+    other arena gaits included), else the comma-separated names, else the arena type's default."""
+    from oal_gait.gaits.library import load_gaits
+
+    if spec == "all":
+        return [g for g in load_gaits() if g != name]
+    if spec:
+        return [g.strip() for g in spec.split(",") if g.strip()]
+    return ["travelling_wave"] if dense else ["head_contact_left_ellipse", "travelling_wave"]
 
 
 def _fmt(x: float | None) -> str:
