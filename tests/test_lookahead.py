@@ -61,8 +61,10 @@ class _Table:
         self.values = values
         self.asked: list[Candidate | None] = []
 
-    def predict(self, state: PlanState, candidates: list[Candidate | None]) -> list[Prediction]:
+    def predict(self, state: PlanState, candidates: list[Candidate | None], *,
+                delay_s: float = 0.0) -> list[Prediction]:
         self.asked = list(candidates)
+        self.delay_s = delay_s
         return [Prediction(self.values.get(None if c is None else (c.gait, c.direction), 0.0), 0.0, False)
                 for c in candidates]
 
@@ -99,7 +101,8 @@ def test_lookahead_predicts_what_the_simulator_then_does():
     robot, spc = ROBOT, 20
     arena = load_arena("sparse_posts", robot, seed=1)
     st = DecisionSettings(planner="lookahead", lookahead_gaits=("refined_link2_right", "refined_link1_right"),
-                          lookahead_phases=(0.0, 0.5), lookahead_margin_bl=0.0)
+                          lookahead_phases=(0.0, 0.5), lookahead_margin_bl=0.0,
+                          lookahead_delay_cycles=0.0)  # no planning latency: the batch upper bound
     run = closed_loop_trial(robot, World(robot, arena), "lab", "travelling_wave", 16.0, 1, spc, 0.0,
                             settings=st, lookahead=LookaheadSettings(steps_per_cycle=spc))
     first = run.decisions[0]

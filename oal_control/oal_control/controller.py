@@ -25,7 +25,7 @@ import numpy as np
 
 from oal_control.atlas import Atlas, AtlasError, load_atlas, marker_frame, to_frame
 from oal_control.decision import GaitRequest
-from oal_control.lookahead import Candidate, PlanState, Predictor
+from oal_control.lookahead import Candidate, LookaheadJob, PlanState, Prediction, Predictor
 from oal_control.perception.lab import LabPerception
 from oal_control.perception.proprio import ProprioPerception, ProprioSettings
 from oal_control.perception.types import Percept
@@ -45,6 +45,7 @@ LOOKAHEAD_GAITS = (
 )
 TWO_PI = 2.0 * math.pi
 NO_PERCEPTION = "open loop, no perception yet"
+MAX_DELAY_CYCLES = 2.0  # the longest planning latency a look-ahead may state (cycles)
 
 
 class ControllerError(ValueError):
@@ -72,6 +73,9 @@ class DecisionSettings:
     lookahead_margin_bl: float = 0.01  # a switch must be predicted this much better than staying
     lookahead_entry: str = "phases"  # "phases": each gait at every lookahead_phases; "nearest": each gait at
     # the one phase whose shape is nearest the body's (the shortest blend)
+    lookahead_delay_cycles: float | None = None  # the planning latency (cycles): a look-ahead decided at t
+    # is applied at t + this x period, planned from the state predicted then; None = one decision
+    # interval (1 / decisions_per_cycle); 0 = applied at the decision instant (the batch upper bound)
 
     @classmethod
     def for_planner(cls, planner: str) -> DecisionSettings:
@@ -79,7 +83,19 @@ class DecisionSettings:
         the look-ahead twice (a half-cycle receding horizon; docs/closed-loop.md)."""
         return cls(planner=planner, decisions_per_cycle=2 if planner == "lookahead" else 1)
 
+    @property
+    def delay_cycles(self) -> float:
+        """The look-ahead's planning latency in cycles (lookahead_delay_cycles, default one interval)."""
+        d = self.lookahead_delay_cycles
+        return 1.0 / self.decisions_per_cycle if d is None else float(d)
+
     def __post_init__(self) -> None:
+        d = self.lookahead_delay_cycles
+        if d is not None and (isinstance(d, bool) or not isinstance(d, int | float) or not math.isfinite(d)
+                              or not 0.0 <= d <= MAX_DELAY_CYCLES):
+            raise ControllerError(f"decision settings: lookahead_delay_cycles must be a number of cycles in "
+                                  f"[0, {MAX_DELAY_CYCLES:g}] (0 = no latency) or None (one decision "
+                                  f"interval), got {d!r}")
         for name in ("stale_s", "switch_margin_bl", "jam_penalty_bl", "steer_bl_per_rad", "no_progress_bl",
                      "recovery_cycles", "frontal_deg"):
             v = getattr(self, name)
@@ -112,7 +128,7 @@ class Controller:
 
     def __init__(self, robot: Robot, settings: DecisionSettings, post_map: Arena | None, mode: str, *,
                  atlas: Atlas | None = None, proprio_settings: ProprioSettings | None = None,
-                 predictor: Predictor | None = None) -> None:
+                 predictor: Predictor | None = None, defer_lookahead: bool = False) -> None:
         if mode not in MODES:
             raise ControllerError(f"controller mode must be one of {', '.join(MODES)}, got {mode!r}")
         if mode == "lab" and post_map is None:
@@ -123,9 +139,13 @@ class Controller:
             self._dense_index = self.atlas.gait_index(settings.dense_gait)
         except AtlasError as exc:
             raise ControllerError(f"controller: {exc}") from None
-        if settings.planner == "lookahead" and predictor is None:
+        if settings.planner == "lookahead" and predictor is None and not defer_lookahead:
             raise ControllerError("controller: planner 'lookahead' needs a predictor (oal_sim.lookahead)")
         self.predictor = predictor
+        # defer_lookahead: decide() leaves a look-ahead's snapshot in take_job() instead of predicting (the
+        # node predicts in a worker process and hands the predictions back to complete())
+        self.defer_lookahead = defer_lookahead
+        self._job: LookaheadJob | None = None
         self.robot = robot
         self.settings = settings
         self.post_map = post_map
@@ -216,6 +236,26 @@ class Controller:
             return None
         self._pending = False
         req = self._decide(t)
+        if req is not None:
+            self._last = req
+            self.decisions.append(req)
+        return req
+
+    @property
+    def period_s(self) -> float | None:
+        """The gait period the generator last reported (s), None before its first state."""
+        return self._period_s
+
+    def take_job(self) -> LookaheadJob | None:
+        """The look-ahead snapshot the last decide() left for a deferred predictor (then cleared)."""
+        job, self._job = self._job, None
+        return job
+
+    def complete(self, job: LookaheadJob, predictions: list[Prediction],
+                 horizon_cycles: float) -> GaitRequest | None:
+        """A deferred look-ahead's choice from the predictions of ``job`` (computed elsewhere): the
+        request to apply at ``job.t_apply``, recorded like decide()'s, or None (stay)."""
+        req = self._choose_from(job, predictions, horizon_cycles)
         if req is not None:
             self._last = req
             self.decisions.append(req)
@@ -392,18 +432,43 @@ class Controller:
 
     def _choose_lookahead(self, t: float) -> GaitRequest | None:
         """Simulate staying, every candidate gait at every entry phase and the running gait reversed
-        over the predictor's horizon; switch to the best when it beats staying by the margin."""
+        over the predictor's horizon, each switched in after the planning latency; switch to the best
+        when it beats staying by the margin (deferred: the snapshot waits in take_job())."""
+        job = self._lookahead_job(t)
+        if job is None:
+            return None
+        if self.defer_lookahead:
+            self._job = job
+            return None
+        assert self.predictor is not None
+        preds = self.predictor.predict(job.state, job.candidates, delay_s=job.delay_s)
+        return self._choose_from(job, preds, self.predictor.horizon_cycles)
+
+    def _lookahead_job(self, t: float) -> LookaheadJob | None:
+        """The snapshot of a look-ahead decision at t: the perceived state, the candidates at the time
+        they would be switched in (t + the planning latency), the latency (s)."""
         s = self.settings
-        assert self.predictor is not None and self._gait is not None
+        assert self._gait is not None
         state = self._plan_state(t)
         if state is None:
             return None
+        delay_s = s.delay_cycles * state.period_s
+        # the running gait's own phase when the switch is applied (it runs on over the latency)
+        ph = (self._gait_phase + self._direction * s.delay_cycles) % 1.0
+        ph = 0.0 if ph >= 1.0 else ph
         cands: list[Candidate | None] = [None]
         cands += [Candidate(g, float(p), 1) for g in s.lookahead_gaits
                   for p in self._entry_phases(g, state.shape) if not (g == self._gait and self._direction == 1
-                          and abs(math.remainder(p - self._gait_phase, 1.0)) < 0.02)]
-        cands.append(Candidate(self._gait, self._gait_phase % 1.0, -self._direction))  # the wave reversed
-        preds = self.predictor.predict(state, cands)
+                          and abs(math.remainder(p - ph, 1.0)) < 0.02)]
+        cands.append(Candidate(self._gait, ph, -self._direction))  # the wave reversed
+        return LookaheadJob(state=state, candidates=cands, delay_s=delay_s)
+
+    def _choose_from(self, job: LookaheadJob, preds: list[Prediction],
+                     horizon_cycles: float) -> GaitRequest | None:
+        s = self.settings
+        cands, state, t = job.candidates, job.state, job.t
+        if len(preds) != len(cands):
+            raise ControllerError(f"look-ahead: {len(preds)} predictions for {len(cands)} candidates")
         score = [p.forward_bl - s.jam_penalty_bl * p.jammed for p in preds]
         best = int(np.argmax(score[1:])) + 1
         stay = score[0]
@@ -411,11 +476,13 @@ class Controller:
             return None
         c = cands[best]
         assert c is not None
-        what = "the wave reversed" if c.gait == self._gait and c.direction != self._direction else c.gait
-        return self._request(c.gait, c.phase, c.direction,
-                             f"look-ahead: {what} predicts {score[best]:+.3f} BL/cycle over "
-                             f"{self.predictor.horizon_cycles:g} cycle(s) (staying {stay:+.3f}, "
-                             f"{len(state.posts)} post(s) known)", t)
+        what = "the wave reversed" if c.gait == state.gait and c.direction != state.direction else c.gait
+        reason = (f"look-ahead: {what} predicts {score[best]:+.3f} BL/cycle over {horizon_cycles:g} "
+                  f"cycle(s) (staying {stay:+.3f}, {len(state.posts)} post(s) known)")
+        ph = (c.phase % 1.0) * TWO_PI
+        return GaitRequest(gait=c.gait, phase=0.0 if ph >= TWO_PI else ph, direction=c.direction,
+                           compliance=None, reason=reason, t=t,
+                           t_apply=job.t_apply if job.delay_s > 0 else None)
 
     def status(self) -> dict[str, str]:
         """Key/values for diagnostics (the node publishes them)."""

@@ -45,7 +45,8 @@ from oal_control.controller_settings import (
 )
 from oal_control.decision import GaitRequest
 from oal_control.decision_codec import STATUS_NAME, TOPIC, DecisionRecord, encode_decision
-from oal_control.lookahead import LookaheadError, empty_post_map, load_predictor
+from oal_control.lookahead import empty_post_map
+from oal_control.plan_worker import DeferredLookahead, PlanWorker, PlanWorkerError
 from oal_description import node_shell
 from oal_description.node_entry import Stop, launch
 from oal_description.params import ParameterError
@@ -70,13 +71,14 @@ class ControllerNode(node_shell.ShellNode):
         self.log_robot_file(self.robot.source)
         self.settings: ControllerSettings = settings_from_parameters(values, self.robot)
         s = self.settings
-        predictor = None
-        if s.decision.planner == "lookahead":
-            try:  # the model by name (oal_sim's quasi-static world): no import of the simulator here
-                predictor = load_predictor(s.predictor, self.robot, s.post_map or empty_post_map(self.robot))
-            except LookaheadError as exc:
-                raise ParameterError(f"predictor: {exc}") from None
-        self.ctrl = Controller(self.robot, s.decision, s.post_map, s.mode, atlas=s.atlas, predictor=predictor)
+        # the look-ahead plans in a worker process (started in start()): decide() leaves its snapshot
+        self.lookahead = s.decision.planner == "lookahead"
+        self.ctrl = Controller(self.robot, s.decision, s.post_map, s.mode, atlas=s.atlas,
+                               defer_lookahead=self.lookahead)
+        self.worker: PlanWorker | None = None
+        self.deferred: DeferredLookahead | None = None  # the plans in the worker, the request held
+        self._switch_wait: float | None = None  # a switch sent at this time: decide after its gait_state
+        self._decision_ms = 0.0  # ms, the last decision on the node's thread (the atlas: decide())
         self._yaw = list(self.robot.yaw_joint_names)
         self._n_markers = len(self.robot.marker_s_m)
         self._commanded: np.ndarray | None = None
@@ -102,9 +104,28 @@ class ControllerNode(node_shell.ShellNode):
         self.create_subscription(DiagnosticArray, "gait_state", self._on_gait_state, 10)
         self.create_timer(1.0 / s.rate_hz, self._decide)
         self.create_timer(s.diagnostics_period_s, self._publish_diagnostics)
+
+    def start(self) -> None:
+        """Start the look-ahead's worker process (when planning so) and say the node is deciding."""
+        s = self.settings
+        plan = f"planner {s.decision.planner}"
+        if self.lookahead:
+            try:  # the model by name (oal_sim's quasi-static world): no import of the simulator here
+                self.worker = PlanWorker(s.predictor, self.robot, s.post_map or empty_post_map(self.robot))
+            except PlanWorkerError as exc:
+                raise ParameterError(f"predictor: {exc}") from None
+            self.deferred = DeferredLookahead(self.worker, self.ctrl, 1.0 / s.rate_hz)
+            plan += (f" (worker pid {self.worker.pid}, latency {s.decision.delay_cycles:g} cycle, horizon "
+                     f"{self.worker.horizon_cycles:g} cycle)")
         pm = "none" if s.post_map is None else f"{len(s.post_map.posts)} posts"
-        self.get_logger().info(f"mode {s.mode}, post map {pm}, deciding at {s.rate_hz:g} Hz, "
+        self.get_logger().info(f"mode {s.mode}, post map {pm}, {plan}, deciding at {s.rate_hz:g} Hz, "
                                f"stale after {s.stale_s:g} s; generator {s.generator!r}, driver {s.driver!r}")
+
+    def shutdown(self) -> None:
+        """Stop the look-ahead's worker and reap it (no process left behind)."""
+        if self.worker is not None:
+            self.worker.close()
+            self.worker = self.deferred = None
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -158,6 +179,8 @@ class ControllerNode(node_shell.ShellNode):
             self.get_logger().warning(f"gait_state refused: {exc}")
             return
         self._gait_state = (_seconds(msg.header.stamp), gs)
+        if self._switch_wait is not None and self._gait_state[0] >= self._switch_wait:
+            self._switch_wait = None  # the generator's state after the switch: decisions go on
 
     def _state_at(self, t: float) -> tuple[str, int, float, bool, float, int, float] | None:
         """The generator's state at t: the last gait_state (10 Hz and on every change) run on by the
@@ -199,6 +222,17 @@ class ControllerNode(node_shell.ShellNode):
         if self.stop.is_set:
             return
         now = self._now()
+        if self.deferred is not None:
+            line = self.deferred.collect(now)
+            if line:
+                self._warn(line)
+            ready = self.deferred.due(now)
+            if ready is not None:
+                self._send(ready)  # the generator's clock reached t_apply
+        if self._switch_wait is not None:
+            if now - self._switch_wait < 1.0:
+                return  # a switch on its way: the next decision sees the generator after it (as the batch)
+            self._switch_wait = None
         state = self._state_at(now)
         dpc = self.settings.decision.decisions_per_cycle
         tick = None if state is None else state[1] * dpc + math.floor(state[2] * dpc + 1e-9)
@@ -210,13 +244,26 @@ class ControllerNode(node_shell.ShellNode):
             gait, cycle, phase, running, gait_phase, direction, period = state
             self.ctrl.on_gait_state(now, gait, cycle, phase, running, gait_phase=gait_phase,
                                     direction=direction, period_s=period)
+        c0 = time.perf_counter()
         req = self.ctrl.decide(now)
         if req is not None:
+            self._decision_ms = 1e3 * (time.perf_counter() - c0)
             self._send(req)
+        job = self.ctrl.take_job()
+        if job is not None and self.deferred is not None:
+            line = self.deferred.hand_off(job, c0)
+            if line:
+                self._warn(line)
+
+    # ------------------------------------------------------------------ the look-ahead's worker
+    def _warn(self, line: str) -> None:
+        """A WARN on diagnostics and the log at once (never a silent drop)."""
+        self.get_logger().warning(line)
+        self._publish_diagnostics(warn=line)
 
     def _record(self, req: GaitRequest, outcome: str, reply: str = "") -> None:
         rec = DecisionRecord(req.t, req.gait, req.phase, req.direction, req.compliance or "", req.reason,
-                             self.settings.mode, outcome, reply)
+                             self.settings.mode, outcome, reply, t_apply=req.t_apply)
         level = DiagnosticStatus.OK if outcome != "refused" else DiagnosticStatus.WARN
         status = DiagnosticStatus(level=level, name=STATUS_NAME, message=req.reason,
                                   hardware_id=self.settings.mode)
@@ -238,6 +285,7 @@ class ControllerNode(node_shell.ShellNode):
             parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()])
         self._record(req, "sent")
         self.get_logger().info(f"request: {req.line()}")
+        self._switch_wait = self._now()
         future = self.switch.call_async(call)
         future.add_done_callback(lambda f: self._on_switch_reply(req, f))
         if req.compliance is not None and req.compliance != self._compliance:
@@ -250,6 +298,8 @@ class ControllerNode(node_shell.ShellNode):
             self._record(req, "refused", "the gait generator did not answer")
             return
         ok, reason = bool(result.result.successful), str(result.result.reason)
+        if not ok:
+            self._switch_wait = None  # nothing changed in the generator
         self._accepted += ok
         self._refused += not ok
         self._record(req, "accepted" if ok else "refused", reason)
@@ -279,7 +329,7 @@ class ControllerNode(node_shell.ShellNode):
         future.add_done_callback(done)
 
     # ------------------------------------------------------------------ diagnostics
-    def _publish_diagnostics(self) -> None:
+    def _publish_diagnostics(self, warn: str = "") -> None:
         now = self._now()
         s = self.settings
         status = dict(self.ctrl.status())
@@ -290,15 +340,18 @@ class ControllerNode(node_shell.ShellNode):
         state = status.get("state", "")
         if stale and not state.startswith("fallback"):
             state = f"fallback: open loop, {source} stale {age:.2f} s"
-        level = DiagnosticStatus.WARN if stale or state.startswith("fallback") else DiagnosticStatus.OK
+        warned = stale or state.startswith("fallback") or bool(warn)
+        level = DiagnosticStatus.WARN if warned else DiagnosticStatus.OK
         values = {**status, "state": state, f"{source.replace(' ', '_')}_age_s": f"{age:.3f}",
                   "requests": str(self._sent), "accepted": str(self._accepted), "refused": str(self._refused),
                   "compliance": self._compliance or "", "perception_ms": f"{1e3 * self._perception_s:.1f}",
-                  "perception_updates": str(self._perceived)}
+                  "perception_updates": str(self._perceived), "decision_ms": f"{self._decision_ms:.1f}"}
+        if self.deferred is not None:
+            values.update(self.deferred.status(self.ctrl.period_s))
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [DiagnosticStatus(level=level, name=f"{NODE_NAME}: {s.mode}",
-                                       message=state or "closed loop", hardware_id=NODE_NAME,
+                                       message=warn or state or "closed loop", hardware_id=NODE_NAME,
                                        values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])]
         self.pub_diag.publish(arr)
 

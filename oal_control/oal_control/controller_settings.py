@@ -10,10 +10,11 @@ from typing import Any
 import numpy as np
 
 from oal_control.atlas import Atlas, AtlasError, load_atlas
-from oal_control.controller import MODES, PLANNERS, DecisionSettings
+from oal_control.controller import MAX_DELAY_CYCLES, MODES, PLANNERS, ControllerError, DecisionSettings
 from oal_description.arena import Arena, ArenaConfigError, load_arena
 from oal_description.params import ROBOT_FILE, Param, ParameterError, ParamTable
 from oal_description.robot import Robot
+from oal_gait.gaits.library import GaitLibraryError, find_gait
 
 NODE_NAME = "controller"
 MAX_RATE_HZ = 200.0
@@ -32,6 +33,15 @@ PARAMETERS = ParamTable(
         Param("planner", "str", "atlas", "how decisions are made: atlas (a table of one-post outcomes, "
               "milliseconds) or lookahead (every candidate gait simulated from the perceived state by the "
               "predictor, seconds of CPU per decision; docs/closed-loop.md)", choices=PLANNERS),
+        Param("lookahead_delay_cycles", "float", -1.0, "the look-ahead's planning latency (cycles): a plan "
+              "decided at t is switched in at t + this x period, planned from the state predicted then "
+              "(a plan finished later is dropped, WARN); -1 = one decision interval (half a cycle), 0 = "
+              "none (the batch upper bound: in the node every plan is then late)", low=-1.0,
+              high=MAX_DELAY_CYCLES),
+        Param("lookahead_gaits", "str[]", [], "the look-ahead's candidate gaits (empty = the benchmark's "
+              "nine open-loop gaits)"),
+        Param("lookahead_phases", "float[]", [], "the entry phases (fractions of a cycle) of each candidate "
+              "gait (empty = 0 and 0.5)", low=0.0, high=1.0, high_open=True),
         Param("predictor", "str", "quasistatic", "the look-ahead's model: an installed `oal.predictors` "
               "entry point (oal_sim registers quasistatic)", nonempty=True),
         Param("rate_hz", "float", 20.0, "decision rate: Controller.decide is called this often (Hz)",
@@ -89,6 +99,24 @@ def settings_from_parameters(values: Mapping[str, Any], robot: Robot) -> Control
     except AtlasError as exc:
         raise ParameterError(f"atlas_file: {exc}") from None
     decision = DecisionSettings.for_planner(v["planner"])
+    d = v["lookahead_delay_cycles"]
+    if d != -1.0 and d < 0:
+        raise ParameterError(f"lookahead_delay_cycles: must be -1 (one decision interval) or in "
+                             f"[0, {MAX_DELAY_CYCLES:g}] cycles, got {d!r}")
+    extra: dict[str, Any] = {"lookahead_delay_cycles": None if d == -1.0 else float(d)}
+    if v["lookahead_gaits"]:
+        for g in v["lookahead_gaits"]:
+            try:
+                find_gait(str(g))
+            except (GaitLibraryError, KeyError) as exc:
+                raise ParameterError(f"lookahead_gaits: {exc}") from None
+        extra["lookahead_gaits"] = tuple(str(g) for g in v["lookahead_gaits"])
+    if v["lookahead_phases"]:
+        extra["lookahead_phases"] = tuple(float(p) for p in v["lookahead_phases"])
+    try:
+        decision = dataclasses.replace(decision, **extra)
+    except ControllerError as exc:
+        raise ParameterError(str(exc)) from None
     if "stale_s" in {f.name for f in dataclasses.fields(DecisionSettings)}:
         decision = dataclasses.replace(decision, stale_s=v["stale_s"])
     return ControllerSettings(

@@ -25,6 +25,13 @@ class GaitRequest:
     compliance: str | None  # a compliance preset name (config), None = keep the current one
     reason: str  # one line for the decision log
     t: float  # s, when decided
+    t_apply: float | None = None  # s, when the generator is to switch (None: at t; the look-ahead's
+    # planning latency puts it a stated delay after t)
+
+    @property
+    def apply_at(self) -> float:
+        """When the request is to be applied (s): t_apply, or t when it has none."""
+        return self.t if self.t_apply is None else self.t_apply
 
     def __post_init__(self) -> None:
         if not isinstance(self.gait, str) or not self.gait:
@@ -40,6 +47,9 @@ class GaitRequest:
             )
         if not math.isfinite(self.t):
             raise DecisionError(f"GaitRequest.t must be finite, got {self.t!r}")
+        if self.t_apply is not None and not (math.isfinite(self.t_apply) and self.t_apply >= self.t):
+            raise DecisionError(f"GaitRequest.t_apply must be finite and >= t = {self.t!r}, got "
+                                f"{self.t_apply!r}")
 
     @property
     def phase_cycles(self) -> float:
@@ -50,4 +60,5 @@ class GaitRequest:
         """One line for logs: t, gait, phase, direction, compliance, reason."""
         comp = f", compliance {self.compliance}" if self.compliance else ""
         d = "forward" if self.direction > 0 else "reversed"
-        return f"t={self.t:.2f} s: {self.gait} at phase {self.phase:.2f} rad, {d}{comp}: {self.reason}"
+        at = "" if self.t_apply is None else f" (applied at t={self.t_apply:.2f} s)"
+        return f"t={self.t:.2f} s{at}: {self.gait} at phase {self.phase:.2f} rad, {d}{comp}: {self.reason}"

@@ -5,6 +5,8 @@ Layout, version 1 (message = the decision's reason, hardware_id = the controller
 in this order):
 
     t            float  s, when decided (the node's clock), repr()
+    t_apply      float  s, when the switch is applied (the look-ahead's planning latency after t), repr();
+                        "" = at once (at t); optional when decoding (older bags)
     gait         str    the gait requested
     phase        float  rad in [0, 2 pi), the gait phase entered at, %.6f
     direction    int    +1 as designed, -1 reversed
@@ -30,7 +32,8 @@ VERSION = 1
 STATUS_NAME = "controller"
 TOPIC = "controller/decisions"
 OUTCOMES = ("sent", "accepted", "refused")
-KEYS = ("t", "gait", "phase", "direction", "compliance", "reason", "mode", "outcome", "reply", "version")
+KEYS = ("t", "t_apply", "gait", "phase", "direction", "compliance", "reason", "mode", "outcome", "reply",
+        "version")
 
 
 class DecisionCodecError(ValueError):
@@ -48,10 +51,13 @@ class DecisionRecord:
     mode: str
     outcome: str
     reply: str = ""
+    t_apply: float | None = None  # None: applied at t
 
     def __post_init__(self) -> None:
         if not math.isfinite(self.t):
             raise DecisionCodecError(f"decision: t must be finite, got {self.t!r}")
+        if self.t_apply is not None and not (math.isfinite(self.t_apply) and self.t_apply >= self.t):
+            raise DecisionCodecError(f"decision: t_apply must be finite and >= t, got {self.t_apply!r}")
         if not self.gait:
             raise DecisionCodecError("decision: gait is empty")
         if not (math.isfinite(self.phase) and 0.0 <= self.phase < 2.0 * math.pi):
@@ -66,6 +72,7 @@ def encode_decision(d: DecisionRecord) -> list[tuple[str, str]]:
     """The status values of ``d`` as (key, value) strings in the layout's order."""
     text = {
         "t": repr(float(d.t)),
+        "t_apply": "" if d.t_apply is None else repr(float(d.t_apply)),
         "gait": d.gait,
         "phase": f"{d.phase:.6f}",
         "direction": str(int(d.direction)),
@@ -100,14 +107,15 @@ def decode_decision(values: Mapping[str, str] | Iterable[Any]) -> DecisionRecord
     unknown = sorted(set(kv) - set(KEYS))
     if unknown:
         raise DecisionCodecError(f"decision: unknown key(s) {', '.join(unknown)}; allowed: {', '.join(KEYS)}")
-    missing = [k for k in KEYS if k not in kv]
+    missing = [k for k in KEYS if k not in kv and k != "t_apply"]
     if missing:
         raise DecisionCodecError(f"decision: missing key(s) {', '.join(missing)}")
     if kv["version"] != str(VERSION):
         raise DecisionCodecError(f"decision: layout version {kv['version']!r} is not known (reads {VERSION})")
     try:
         t, phase, direction = float(kv["t"]), float(kv["phase"]), int(kv["direction"])
+        t_apply = float(kv["t_apply"]) if kv.get("t_apply", "") else None
     except ValueError as exc:
-        raise DecisionCodecError(f"decision: t, phase or direction is not a number: {exc}") from None
+        raise DecisionCodecError(f"decision: t, t_apply, phase or direction is not a number: {exc}") from None
     return DecisionRecord(t, kv["gait"], phase, direction, kv["compliance"], kv["reason"], kv["mode"],
-                          kv["outcome"], kv["reply"])
+                          kv["outcome"], kv["reply"], t_apply)

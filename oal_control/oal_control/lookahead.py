@@ -73,9 +73,32 @@ class Predictor(Protocol):
 
     horizon_cycles: float
 
-    def predict(self, state: PlanState, candidates: list[Candidate | None]) -> list[Prediction]:
-        """One prediction per candidate, in order; None: stay on the running gait."""
+    def predict(self, state: PlanState, candidates: list[Candidate | None], *,
+                delay_s: float = 0.0) -> list[Prediction]:
+        """One prediction per candidate, in order; None: stay on the running gait. With ``delay_s`` > 0
+        (the planning latency) the running schedule is first predicted on from ``state.t`` to
+        ``t_apply = state.t + delay_s`` (once, shared by every candidate) and each candidate is switched
+        in at ``t_apply`` from that predicted state; the horizon counts from ``t_apply``."""
         ...
+
+
+@dataclass(frozen=True)
+class LookaheadJob:
+    """A look-ahead decision's snapshot, handed to the predictor (in the batch loop, or a worker process
+    in the node): the perceived state at the decision point t, the candidates, and when the chosen one
+    is applied (``t_apply = state.t + delay_s``, the stated planning latency)."""
+
+    state: PlanState
+    candidates: list[Candidate | None]
+    delay_s: float
+
+    @property
+    def t(self) -> float:
+        return self.state.t
+
+    @property
+    def t_apply(self) -> float:
+        return self.state.t + self.delay_s
 
 
 PREDICTOR_GROUP = "oal.predictors"

@@ -6,7 +6,9 @@ generator's own clock, ramp and switch), then the controller is fed what a lab w
 mode: the world's marker midline (robot.yaml's marker layout, optional mocap noise and dropouts);
 proprioceptive mode: the servos' goal and present position and the present load the AX-12A would
 report for the world's servo torques (oal_driver.mock.load_register) -- and the gait state; a request
-it returns is applied by ``GaitSchedule.switch`` at that instant, as the controller node does.
+it returns is applied by ``GaitSchedule.switch`` at its ``t_apply`` (the first step at or after it:
+at once for the atlas, the stated planning latency later for the look-ahead), as the controller node
+does.
 The record is the open-loop trial's (oal_sim.world.TrialRecord: same summary) plus the decisions.
 """
 
@@ -84,14 +86,17 @@ class ClosedLoopRun:
     fallback_steps: int = 0  # steps at which the controller reported an open-loop fallback
     planner: str = "atlas"  # the controller's planner
     lookahead_solves: int = 0  # world step programs the look-ahead solved (its cost; 0 for the atlas)
+    applied_t: list[float] = field(default_factory=list)  # s, when each switch was applied (the
+    # decision's t, or its t_apply after the look-ahead's planning latency)
 
     def summary(self, body_length: float) -> dict[str, Any]:
         out = self.record.summary(body_length)
         ms = np.array(self.decision_ms) if self.decision_ms else np.zeros(1)
         out.update({
-            "decisions": [{"t": d.t, "gait": d.gait, "phase_rad": d.phase, "direction": d.direction,
-                           "reason": d.reason} for d in self.decisions],
+            "decisions": [{"t": d.t, "t_apply": d.apply_at, "gait": d.gait, "phase_rad": d.phase,
+                           "direction": d.direction, "reason": d.reason} for d in self.decisions],
             "switches": list(self.switches),
+            "switches_applied_t": list(self.applied_t),
             "decision_ms_max": float(ms.max()),
             "decision_ms_mean": float(ms.mean()),
             "fallback_steps": self.fallback_steps,
@@ -142,6 +147,8 @@ def run_closed_loop(world: World, controller: Controller, cfg: ClosedLoopConfig)
     counts: dict[str, int] = {}
     per_cycle = controller.settings.decisions_per_cycle
     tick, clock = None, 0.0
+    pending: GaitRequest | None = None  # a decided request waiting for its t_apply
+    applied_t: list[float] = []  # when each switch was applied (s)
     for k in range(n):
         ta, tb = float(times[k]), float(times[k + 1])
         res, sb = step_schedule(world, sched, ta, tb, dt)
@@ -154,6 +161,14 @@ def run_closed_loop(world: World, controller: Controller, cfg: ClosedLoopConfig)
         contacts.append({"link": cs.link_index[touch] + 1, "kind": cs.kind[touch],
                          "obstacle": cs.obstacle[touch], "force": res.force[touch], "point": cs.point[touch]})
         counts[res.solver] = counts.get(res.solver, 0) + 1
+        if pending is not None and tb >= pending.apply_at - 1e-9:
+            # the look-ahead's request at its t_apply (the first step at or after it), as the node sends
+            # it when the generator's clock reaches t_apply; the controller then sees the switched state
+            switches.append(sched.switch(motion(pending.gait), tb, phase=pending.phase_cycles,
+                                         direction=pending.direction))
+            applied_t.append(tb)
+            pending = None
+            sb = sched.sample(tb)
         # what the controller senses at tb (lab: the marker fit is the cost, so a midline every
         # midline_every steps and at each decision point of the clock)
         new_tick = sb.cycle * per_cycle + int(math.floor(sb.phase * per_cycle + 1e-9))
@@ -174,8 +189,12 @@ def run_closed_loop(world: World, controller: Controller, cfg: ClosedLoopConfig)
         if req is not None:
             decision_ms.append(1e3 * (time.perf_counter() - c0))
             decisions.append(req)
-            switches.append(sched.switch(motion(req.gait), tb, phase=req.phase_cycles,
-                                         direction=req.direction))
+            if req.apply_at > tb + 1e-9:
+                pending = req  # applied at the first step with tb >= t_apply (above)
+            else:
+                switches.append(sched.switch(motion(req.gait), tb, phase=req.phase_cycles,
+                                             direction=req.direction))
+                applied_t.append(tb)
         if controller.status()["state"].startswith("fallback"):
             fallback += 1
     counts["yield"] = int(yielding.any(axis=1).sum())
@@ -188,7 +207,8 @@ def run_closed_loop(world: World, controller: Controller, cfg: ClosedLoopConfig)
     )
     pred = controller.predictor
     solves = int(getattr(pred, "solves", 0)) if pred is not None else 0
-    return ClosedLoopRun(rec, decisions, switches, decision_ms, fallback, controller.settings.planner, solves)
+    return ClosedLoopRun(rec, decisions, switches, decision_ms, fallback, controller.settings.planner, solves,
+                         applied_t)
 
 
 def closed_loop_trial(robot: Robot, world: World, mode: str, start_gait: str, period_s: float, cycles: int,
@@ -209,8 +229,9 @@ def closed_loop_trial(robot: Robot, world: World, mode: str, start_gait: str, pe
             pm = load_post_map(post_map, robot) if post_map is not None else replace(
                 world.arena, walls=np.zeros((0, 2, 2)))
         at = atlas if isinstance(atlas, Atlas) else load_atlas(atlas)
-        st = settings if settings is not None else DecisionSettings()
-        if planner is not None:
+        # no settings: the planner's as the node runs it (DecisionSettings.for_planner)
+        st = settings if settings is not None else DecisionSettings.for_planner(planner or "atlas")
+        if planner is not None and planner != st.planner:
             st = replace(st, planner=planner)
         predictor = None
         if st.planner == "lookahead":

@@ -23,6 +23,9 @@ from oal_gait.gaits.library import find_gait
 from oal_gait.gaits.schedule import GaitSchedule, Motion, Sample
 from oal_sim.world import StepResult, World, is_jam, start_frame_displacement
 
+#: the world's state at t_apply (pose, joint angles, set points, t, xi): where every candidate starts
+_Snapshot = tuple[np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]
+
 
 @dataclass(frozen=True)
 class LookaheadSettings:
@@ -71,36 +74,71 @@ class QuasiStaticPredictor:
             self._worlds[key] = world
         return world
 
-    def predict(self, state: PlanState, candidates: list[Candidate | None]) -> list[Prediction]:
-        """One prediction per candidate (None: stay on the running gait), each from ``state``."""
-        if not (math.isfinite(state.period_s) and state.period_s > 0):
-            raise LookaheadError(f"look-ahead: the gait period must be > 0 s, got {state.period_s!r}")
-        world = self._world(state.posts)
+    def predict(self, state: PlanState, candidates: list[Candidate | None], *,
+                delay_s: float = 0.0) -> list[Prediction]:
+        """One prediction per candidate (None: stay on the running gait), each switched in at
+        ``state.t + delay_s`` from the state the running schedule is predicted to reach then."""
+        world, start, t_apply = self._prepare(state, delay_s)
         spc = self.settings.steps_per_cycle
         n = max(1, int(round(self.horizon_cycles * spc)))
         dt = state.period_s / spc
         out = []
         for cand in candidates:
-            sched = GaitSchedule.running(self._motion(state.gait, state.period_s), state.t,
-                                         phase=state.gait_phase % 1.0, direction=state.direction,
-                                         speed_limit_rad_s=world.speed_limit)
+            sched = self._running(state, world)
             if cand is not None:
-                sched.switch(self._motion(cand.gait, state.period_s), state.t, phase=cand.phase,
+                sched.switch(self._motion(cand.gait, state.period_s), t_apply, phase=cand.phase,
                              direction=cand.direction)
-            out.append(self._run(world, sched, state, n, dt, spc))
+            pose, r, setpoint, t, xi = start
+            world.state.pose, world.state.r, world.state.setpoint = pose.copy(), r.copy(), setpoint.copy()
+            world.state.t, world.state.xi = t, xi.copy()
+            out.append(self._run(world, sched, t_apply, n, dt, spc))
         return out
 
-    def _run(self, world: World, sched: GaitSchedule, state: PlanState, n: int, dt: float,
-             spc: int) -> Prediction:
+    def predict_stay(self, state: PlanState, delay_s: float) -> tuple[np.ndarray, np.ndarray, float]:
+        """The predicted world state (pose (3,), joint angles, t) at ``state.t + delay_s`` staying on the
+        running schedule: where every candidate of ``predict(..., delay_s=...)`` starts."""
+        _, start, t_apply = self._prepare(state, delay_s)
+        return start[0].copy(), start[1].copy(), t_apply
+
+    def _running(self, state: PlanState, world: World) -> GaitSchedule:
+        return GaitSchedule.running(self._motion(state.gait, state.period_s), state.t,
+                                    phase=state.gait_phase % 1.0, direction=state.direction,
+                                    speed_limit_rad_s=world.speed_limit)
+
+    def _prepare(self, state: PlanState, delay_s: float) -> tuple[World, _Snapshot, float]:
+        """The world put in the perceived state and stepped on the running schedule over the planning
+        latency (steps of the look-ahead's dt, the last one shortened to land on t_apply)."""
+        if not (math.isfinite(state.period_s) and state.period_s > 0):
+            raise LookaheadError(f"look-ahead: the gait period must be > 0 s, got {state.period_s!r}")
+        if not (isinstance(delay_s, int | float) and math.isfinite(delay_s) and delay_s >= 0):
+            raise LookaheadError(f"look-ahead: delay_s must be a finite number >= 0 s, got {delay_s!r}")
+        world = self._world(state.posts)
         world.set_shape(np.asarray(state.shape, dtype=float))
         world.state.pose = np.asarray(state.pose, dtype=float).copy()
         world.state.t = float(state.t)
         world.state.xi = np.zeros(3)
+        t_apply = float(state.t) + float(delay_s)
+        if delay_s > 0:
+            sched = self._running(state, world)
+            dt = state.period_s / self.settings.steps_per_cycle
+            s0 = world.solves
+            m = max(1, int(math.ceil(delay_s / dt - 1e-9)))
+            for k in range(m):
+                ta, tb = state.t + k * dt, min(state.t + (k + 1) * dt, t_apply)
+                step_schedule(world, sched, ta, tb, tb - ta)
+            self.solves += world.solves - s0
+            world.state.t = t_apply
+        st = world.state
+        return world, (st.pose.copy(), st.r.copy(), st.setpoint.copy(), st.t, st.xi.copy()), t_apply
+
+    def _run(self, world: World, sched: GaitSchedule, t0: float, n: int, dt: float,
+             spc: int) -> Prediction:
         s0 = world.solves
         start = world.state.pose.copy()
+        pose0 = start
         total, held, last = 0.0, False, start
         for k in range(n):
-            res, _ = step_schedule(world, sched, state.t + k * dt, state.t + (k + 1) * dt, dt)
+            res, _ = step_schedule(world, sched, t0 + k * dt, t0 + (k + 1) * dt, dt)
             held = held or bool(res.yielding.any())
             if (k + 1) % spc == 0 or k == n - 1:
                 total += float(start_frame_displacement(start, world.state.pose)[0])
@@ -108,7 +146,7 @@ class QuasiStaticPredictor:
         self.solves += world.solves - s0
         bl = self.robot.body_length_m
         jammed = is_jam(held, start_frame_displacement(last, world.state.pose), bl)
-        turn = float(world.state.pose[2] - state.pose[2])
+        turn = float(world.state.pose[2] - pose0[2])
         return Prediction(forward_bl=total / bl / max(self.horizon_cycles, n / spc), turn_rad=turn,
                           jammed=jammed)
 
