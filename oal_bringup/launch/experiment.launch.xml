@@ -14,6 +14,8 @@
   <arg name="post_map" default="" description="the controller's post map: an arena file of the posts as measured (lab mode)"/>
   <arg name="post_map_seed" default="-1" description="seed of a random post map file (-1 = the file's)"/>
   <arg name="atlas" default="" description="the controller's atlas file ('' = config/control/atlas.json)"/>
+  <arg name="planner" default="atlas" description="the controller's planner: atlas | lookahead (quasi-static look-ahead in a worker process, switched in after the stated planning latency)"/>
+  <arg name="lookahead_delay_cycles" default="-1.0" description="the look-ahead's planning latency in cycles (-1 = one decision interval, half a cycle)"/>
 
   <node pkg="oal_gait" exec="gait_generator" name="gait_generator" on_exit="shutdown" output="screen">
     <param from="$(var params)"/>
@@ -24,6 +26,8 @@
     <param name="post_map_file" value="$(var post_map)"/>
     <param name="post_map_seed" value="$(var post_map_seed)"/>
     <param name="atlas_file" value="$(var atlas)"/>
+    <param name="planner" value="$(var planner)"/>
+    <param name="lookahead_delay_cycles" value="$(var lookahead_delay_cycles)"/>
   </node>
   <node pkg="oal_tracking" exec="trial_recorder" name="trial_recorder" on_exit="shutdown" output="screen" if="$(var record)">
     <param name="output_dir" value="$(var output_dir)"/>

@@ -22,6 +22,8 @@
   <arg name="post_map" default="" description="the controller's post map (lab mode): an arena file of the posts, as the lab measured them"/>
   <arg name="post_map_seed" default="-1" description="seed of a random post map file (-1 = the file's)"/>
   <arg name="atlas" default="" description="the controller's atlas file ('' = config/control/atlas.json)"/>
+  <arg name="planner" default="atlas" description="the controller's planner: atlas | lookahead (quasi-static look-ahead in a worker process, switched in after the stated planning latency)"/>
+  <arg name="lookahead_delay_cycles" default="-1.0" description="the look-ahead's planning latency in cycles (-1 = one decision interval, half a cycle)"/>
   <arg name="arena" default="" description="arena name or file, recorded in the bag's sidecar"/>
 
   <node pkg="oal_driver" exec="ax12_driver" name="ax12_driver" on_exit="shutdown" output="screen">
@@ -40,5 +42,7 @@
     <arg name="post_map" value="$(var post_map)"/>
     <arg name="post_map_seed" value="$(var post_map_seed)"/>
     <arg name="atlas" value="$(var atlas)"/>
+    <arg name="planner" value="$(var planner)"/>
+    <arg name="lookahead_delay_cycles" value="$(var lookahead_delay_cycles)"/>
   </include>
 </launch>

@@ -32,6 +32,8 @@
   <arg name="post_map" default="$(var arena)" description="the controller's post map (lab mode): an arena file of the posts (default: the simulated arena)"/>
   <arg name="post_map_seed" default="-1" description="seed of a random post map file (-1 = the file's; give the same as seed)"/>
   <arg name="atlas" default="" description="the controller's atlas file ('' = config/control/atlas.json)"/>
+  <arg name="planner" default="atlas" description="the controller's planner: atlas | lookahead (quasi-static look-ahead in a worker process, switched in after the stated planning latency)"/>
+  <arg name="lookahead_delay_cycles" default="-1.0" description="the look-ahead's planning latency in cycles (-1 = one decision interval, half a cycle)"/>
 
   <!-- args: "option=$(var x)" keeps an empty value one argument under ros2 launch too (it splits
        the text around a substitution by itself, so quotes around one do not work there) -->
@@ -67,5 +69,7 @@
     <arg name="post_map" value="$(var post_map)"/>
     <arg name="post_map_seed" value="$(var post_map_seed)"/>
     <arg name="atlas" value="$(var atlas)"/>
+    <arg name="planner" value="$(var planner)"/>
+    <arg name="lookahead_delay_cycles" value="$(var lookahead_delay_cycles)"/>
   </include>
 </launch>

@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +32,7 @@ import yaml
 from oal_bringup import launcher, rosenv
 from oal_bringup.launch_xml import LaunchError, NodeLaunch, PackageIndex, load_launch
 from oal_bringup.supervisor import Supervisor
+from oal_control.controller import PLANNERS, ControllerError, DecisionSettings
 from oal_description.arena import ArenaConfigError, load_arena
 from oal_description.robot import load_robot
 from oal_driver.mock.options import NO_PORT
@@ -88,6 +89,8 @@ class DemoConfig:
     # above is its start gait (ramp: half a period, as the batch closed loop `oal sim --controller`)
     controller: str | None = None
     atlas: Path | None = None  # the controller's atlas (None: config/control/atlas.json)
+    planner: str = "atlas"  # the controller's planner: atlas | lookahead
+    lookahead_delay_cycles: float | None = None  # the look-ahead's planning latency (None: one interval)
 
     def check(self) -> None:
         if isinstance(self.cycles, bool) or not isinstance(self.cycles, int) or self.cycles < 1:
@@ -109,6 +112,17 @@ class DemoConfig:
             raise DemoError(f"ramp_s must be >= 0, got {self.ramp_s}")
         if self.controller is not None and self.controller not in CONTROLLER_MODES:
             raise DemoError(f"controller must be one of {CONTROLLER_MODES}, got {self.controller!r}")
+        try:
+            self.decision_settings()
+        except ControllerError as exc:
+            raise DemoError(f"--planner / --lookahead-delay-cycles: {exc}") from None
+
+    def decision_settings(self) -> DecisionSettings:
+        """The controller's decision settings as the node makes them from the demo's parameters."""
+        if self.planner not in PLANNERS:
+            raise ControllerError(f"planner must be one of {', '.join(PLANNERS)}, got {self.planner!r}")
+        return replace(DecisionSettings.for_planner(self.planner),
+                       lookahead_delay_cycles=self.lookahead_delay_cycles)
 
     def check_names(self) -> None:
         """The gait and the arena exist (one line naming what is allowed), before anything is made."""
@@ -169,6 +183,9 @@ def _sim_nodes(cfg: DemoConfig, env: dict[str, str], run_dir: Path, tty: Path, s
         "controller": cfg.controller or "none", "post_map": cfg.arena,
         "post_map_seed": "-1" if cfg.seed is None else str(cfg.seed),
         **({} if cfg.atlas is None else {"atlas": str(Path(cfg.atlas).resolve())}),
+        "planner": cfg.planner,
+        "lookahead_delay_cycles": repr(-1.0 if cfg.lookahead_delay_cycles is None
+                                       else float(cfg.lookahead_delay_cycles)),
     }
     try:
         sim = PackageIndex.from_env(env).share("oal_bringup") / "launch" / "sim.launch.xml"
@@ -296,20 +313,26 @@ def batch_closed_loop_reference(cfg: DemoConfig, steps_per_cycle: int = 100) -> 
     oal_sim.closed_loop as `oal sim --controller` runs it (100 steps per cycle, start phase 0): what the
     ROS demo's displacement is compared with."""
     from oal_sim.closed_loop import closed_loop_trial  # the batch closed loop: only with --controller
+    from oal_sim.lookahead import LookaheadSettings
 
     assert cfg.controller is not None
     robot = load_robot()
     arena = load_arena(cfg.arena, robot, seed=cfg.seed)
     world = World(robot, arena, cfg.ground)
+    # the node's decision settings and its predictor (the quasi-static world at its own 50 steps per
+    # cycle, oal_sim.lookahead.make_predictor), so the batch runs the controller the node runs
     run = closed_loop_trial(robot, world, cfg.controller, cfg.gait, cfg.period()[0], cfg.cycles,
-                            steps_per_cycle,
-                            0.0, atlas=cfg.atlas)
+                            steps_per_cycle, 0.0, atlas=cfg.atlas, settings=cfg.decision_settings(),
+                            lookahead=LookaheadSettings())
     s = run.summary(robot.body_length_m)
     return {
         "displacement_per_cycle_bl": s["displacement_per_cycle_bl"],
         "mean_displacement_per_cycle_bl": s["mean_displacement_per_cycle_bl"],
         "decisions": s["decisions"],
         "steps_per_cycle": steps_per_cycle,
+        "planner": cfg.planner,
+        "planning_latency_cycles": (cfg.decision_settings().delay_cycles if cfg.planner == "lookahead"
+                                    else 0.0),
     }
 
 

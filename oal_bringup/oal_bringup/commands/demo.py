@@ -42,6 +42,13 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                         "closed loop of the same arena, seed and period is run beside it for comparison")
     p.add_argument("--atlas", default=None,
                    help="with --controller: the controller's atlas file (default config/control/atlas.json)")
+    p.add_argument("--planner", choices=("atlas", "lookahead"), default="atlas",
+                   help="with --controller: atlas (default) or lookahead (the quasi-static look-ahead in a "
+                        "worker process, switched in after the stated planning latency; the batch run "
+                        "beside it uses the same planner and latency)")
+    p.add_argument("--lookahead-delay-cycles", type=float, default=None,
+                   help="with --planner lookahead: the planning latency in cycles (default: one decision "
+                        "interval, half a cycle; 0 = none, the batch upper bound)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=run)
 
@@ -70,6 +77,8 @@ def run(args: argparse.Namespace) -> int:
         allow_below_min_period=args.allow_below_min_period,
         controller=args.controller,
         atlas=Path(args.atlas) if args.atlas else None,
+        planner=args.planner,
+        lookahead_delay_cycles=args.lookahead_delay_cycles,
     )
     if args.controller and args.ramp is None:  # the batch closed loop's ramp: half the (valid) period
         try:
@@ -109,6 +118,8 @@ def run(args: argparse.Namespace) -> int:
         batch = res.batch_closed_loop.get("mean_displacement_per_cycle_bl")
         summary.update({
             "controller": args.controller,
+            "planner": args.planner,
+            "planning_latency_cycles": res.batch_closed_loop.get("planning_latency_cycles"),
             "decisions": len(bag.get("decisions", [])),
             "batch_closed_loop_displacement_per_cycle_bl": batch,
             "batch_closed_loop_decisions": len(res.batch_closed_loop.get("decisions", [])),
@@ -134,8 +145,8 @@ def run(args: argparse.Namespace) -> int:
             gain = bag["displacement_per_cycle_bl"] - free
             print(f"  the posts {'help' if gain > 0 else 'hinder'}: {gain:+.3f} BL/cycle against free ground")
     if args.controller and summary.get("ros_minus_batch_bl_per_cycle") is not None:
-        print(f"  closed loop ({args.controller}): {summary['decisions']} gait switches in the ROS stack; "
-              "the "
+        print(f"  closed loop ({args.controller}, {args.planner}): {summary['decisions']} gait switches in "
+              "the ROS stack; the "
               f"batch closed loop of the same arena, seed and period: "
               f"{summary['batch_closed_loop_displacement_per_cycle_bl']:+.3f} BL/cycle "
               f"({summary['batch_closed_loop_decisions']} decisions), ROS - batch "
