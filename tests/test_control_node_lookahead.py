@@ -105,7 +105,7 @@ def test_installed_node_plans_off_its_thread_and_the_generator_switches_at_t_app
             sent_arr, sent = records("sent")[0]
             assert "look-ahead" in sent.reason and sent.t_apply is not None
             assert sent.t_apply == pytest.approx(sent.t + PERIOD, abs=1e-6)  # the stated latency
-            assert sent.t_apply - 1e-3 <= _stamp(sent_arr) < sent.t_apply + 1.0  # sent when the clock is there
+            assert sent.t_apply - 1e-3 <= _stamp(sent_arr) < sent.t_apply + 1.0  # sent at t_apply
             # the generator switched there: its first state in the requested gait and direction
             switched = [a for a in states if a.status[0].hardware_id == sent.gait and str(sent.direction) ==
                         {kv.key: kv.value for kv in a.status[0].values}.get("direction")]
