@@ -107,6 +107,12 @@ def test_the_batch_closed_loop_switches_at_t_apply_a_stated_latency_after_the_de
     for i in range(i_dec, i_app + 1):
         expected = tw.angles((phase0 + (t[i] - t[i_dec]) / PERIOD) % 1.0)
         np.testing.assert_allclose(run.record.command[i], expected, atol=0.02)
+    # a latency of two decision intervals: one look-ahead at a time, the point in between is skipped
+    two = closed_loop_trial(ROBOT, World(ROBOT, arena), "lab", "travelling_wave", PERIOD, 1, SPC_LOOP, 0.0,
+                            settings=replace(st, lookahead_delay_cycles=1.0), lookahead=cheap)
+    assert two.decisions and two.decisions[0].t_apply == pytest.approx(two.decisions[0].t + PERIOD)
+    assert two.skipped >= 1 and two.summary(BL)["decision_points_skipped"] == two.skipped
+    assert all(b.t >= a.apply_at - 1e-9 for a, b in zip(two.decisions, two.decisions[1:], strict=False))
 
 
 def test_bad_planning_latencies_are_one_clear_error():

@@ -246,6 +246,12 @@ class Controller:
         """The gait period the generator last reported (s), None before its first state."""
         return self._period_s
 
+    def skip(self) -> bool:
+        """Pass a decision point without deciding (True when one was due): a look-ahead plans one switch
+        at a time, so a point between a decision and its t_apply is skipped, in batch and node alike."""
+        due, self._pending = self._pending and self._gait is not None, False
+        return due
+
     def take_job(self) -> LookaheadJob | None:
         """The look-ahead snapshot the last decide() left for a deferred predictor (then cleared)."""
         job, self._job = self._job, None

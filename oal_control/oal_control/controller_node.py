@@ -223,9 +223,15 @@ class ControllerNode(node_shell.ShellNode):
             return
         now = self._now()
         if self.deferred is not None:
-            line = self.deferred.collect(now)
+            d, plans = self.deferred, self.deferred.plans
+            line = d.collect(now)
             if line:
                 self._warn(line)
+            elif d.plans > plans:
+                what = f"switch at t={d.ready.apply_at:.2f} s" if d.ready is not None else "stay"
+                self.get_logger().info(f"look-ahead plan {d.plans}: {what}; {d.cpu_s:.2f} s CPU, "
+                                       f"{d.wall_s:.2f} s wall in the worker, {d.decision_ms:.1f} ms on the "
+                                       "node's thread")
             ready = self.deferred.due(now)
             if ready is not None:
                 self._send(ready)  # the generator's clock reached t_apply
@@ -244,6 +250,11 @@ class ControllerNode(node_shell.ShellNode):
             gait, cycle, phase, running, gait_phase, direction, period = state
             self.ctrl.on_gait_state(now, gait, cycle, phase, running, gait_phase=gait_phase,
                                     direction=direction, period_s=period)
+        if self.deferred is not None and self.deferred.waiting:
+            line = self.deferred.skip(now)  # one look-ahead at a time (as the batch loop)
+            if line:
+                self._warn(line)
+            return
         c0 = time.perf_counter()
         req = self.ctrl.decide(now)
         if req is not None:

@@ -169,6 +169,20 @@ class DeferredLookahead:
         self.decision_ms = 0.0  # the last decision on the node's thread: snapshot + hand-off + choice
         self.late_line = ""
 
+    @property
+    def waiting(self) -> bool:
+        """A plan in the worker or a request held for its t_apply: decision points are skipped."""
+        return self.job is not None or self.ready is not None
+
+    def skip(self, t: float) -> str | None:
+        """A decision point while waiting: passed (the controller's ``skip``), counted and said."""
+        if not self.ctrl.skip():
+            return None
+        self.busy_skips += 1
+        what = (f"still planning the decision of t={self.job[1].t:.2f} s" if self.job is not None else
+                f"a switch waits for t={self.ready.apply_at:.2f} s" if self.ready is not None else "busy")
+        return f"look-ahead {what}: decision point t={t:.2f} s skipped"
+
     def hand_off(self, job: LookaheadJob, c0: float) -> str | None:
         """Give ``job`` to the worker (c0: perf_counter when the decision began); one plan at a time: a
         decision point that finds the worker planning is skipped (said)."""
@@ -213,8 +227,10 @@ class DeferredLookahead:
         return None
 
     def due(self, now: float) -> GaitRequest | None:
-        """The held request once the clock reached its t_apply (then no longer held)."""
-        if self.ready is not None and now >= self.ready.apply_at:
+        """The held request once the clock reached its t_apply, to within one node tick (then no longer
+        held): the tick that sees the decision point at t_apply sends it first, as the batch applies it
+        before deciding there."""
+        if self.ready is not None and now >= self.ready.apply_at - self.tick_s:
             req, self.ready = self.ready, None
             return req
         return None

@@ -88,6 +88,7 @@ class ClosedLoopRun:
     lookahead_solves: int = 0  # world step programs the look-ahead solved (its cost; 0 for the atlas)
     applied_t: list[float] = field(default_factory=list)  # s, when each switch was applied (the
     # decision's t, or its t_apply after the look-ahead's planning latency)
+    skipped: int = 0  # decision points skipped while a request waited for its t_apply
 
     def summary(self, body_length: float) -> dict[str, Any]:
         out = self.record.summary(body_length)
@@ -97,6 +98,7 @@ class ClosedLoopRun:
                            "direction": d.direction, "reason": d.reason} for d in self.decisions],
             "switches": list(self.switches),
             "switches_applied_t": list(self.applied_t),
+            "decision_points_skipped": self.skipped,
             "decision_ms_max": float(ms.max()),
             "decision_ms_mean": float(ms.mean()),
             "fallback_steps": self.fallback_steps,
@@ -149,6 +151,7 @@ def run_closed_loop(world: World, controller: Controller, cfg: ClosedLoopConfig)
     tick, clock = None, 0.0
     pending: GaitRequest | None = None  # a decided request waiting for its t_apply
     applied_t: list[float] = []  # when each switch was applied (s)
+    skipped = 0  # decision points skipped while a request waited for its t_apply
     for k in range(n):
         ta, tb = float(times[k]), float(times[k + 1])
         res, sb = step_schedule(world, sched, ta, tb, dt)
@@ -185,7 +188,11 @@ def run_closed_loop(world: World, controller: Controller, cfg: ClosedLoopConfig)
                                  gait_phase=sb.phase if sb.gait_phase is None else sb.gait_phase,
                                  direction=sb.direction, period_s=sb.period_s)
         c0 = time.perf_counter()
-        req = controller.decide(tb) if k < n - 1 else None  # the trial ends here: nothing to decide
+        req = None
+        if pending is not None:  # one look-ahead at a time: a point before its t_apply is skipped
+            skipped += controller.skip()
+        elif k < n - 1:  # the trial ends here: nothing to decide
+            req = controller.decide(tb)
         if req is not None:
             decision_ms.append(1e3 * (time.perf_counter() - c0))
             decisions.append(req)
@@ -208,7 +215,7 @@ def run_closed_loop(world: World, controller: Controller, cfg: ClosedLoopConfig)
     pred = controller.predictor
     solves = int(getattr(pred, "solves", 0)) if pred is not None else 0
     return ClosedLoopRun(rec, decisions, switches, decision_ms, fallback, controller.settings.planner, solves,
-                         applied_t)
+                         applied_t, skipped)
 
 
 def closed_loop_trial(robot: Robot, world: World, mode: str, start_gait: str, period_s: float, cycles: int,
