@@ -46,6 +46,10 @@ def _reverse_the_wave(node, executor) -> None:
     assert spin_until(executor, future.done, 10.0) and future.result().result.successful
 
 
+def _values(arr) -> dict[str, str]:
+    return {kv.key: kv.value for kv in arr.status[0].values}
+
+
 def _stamp(arr) -> float:
     return arr.header.stamp.sec + 1e-9 * arr.header.stamp.nanosec
 
@@ -105,11 +109,16 @@ def test_installed_node_plans_off_its_thread_and_the_generator_switches_at_t_app
             sent_arr, sent = records("sent")[0]
             assert "look-ahead" in sent.reason and sent.t_apply is not None
             assert sent.t_apply == pytest.approx(sent.t + PERIOD, abs=1e-6)  # the stated latency
-            assert sent.t_apply - 1e-3 <= _stamp(sent_arr) < sent.t_apply + 1.0  # sent at t_apply
+            tick = 1 / 20.0  # the node's rate_hz: the request goes at the tick within one of t_apply
+            assert sent.t_apply - tick - 1e-3 <= _stamp(sent_arr) < sent.t_apply + 1.0
             # the generator switched there: its first state in the requested gait and direction
-            switched = [a for a in states if a.status[0].hardware_id == sent.gait and str(sent.direction) ==
-                        {kv.key: kv.value for kv in a.status[0].values}.get("direction")]
-            assert switched and _stamp(switched[0]) >= sent.t_apply - 1e-3
+            def switched() -> list:
+                return [a for a in states if _stamp(a) > _stamp(sent_arr) - tick
+                        and a.status[0].hardware_id == sent.gait
+                        and _values(a).get("direction") == str(sent.direction)]
+
+            assert spin_until(executor, lambda: bool(switched()), 5.0)
+            assert _stamp(switched()[0]) >= sent.t_apply - tick - 1e-3
             # diagnostics: the plan's CPU time in the worker, the decision's time on the node's thread
             spin_until(executor, lambda: False, 0.5)
             values = last_values()

@@ -171,12 +171,14 @@ def test_a_plan_in_the_worker_process_is_applied_at_t_apply_and_a_late_one_is_dr
     T = 4.0
 
     def job_at(t: float, phase: float):
+        cycle = int(t // T)
         ctrl.on_midline(t - 0.01, markers, True)
         before = (phase - 0.01) % 1.0
-        ctrl.on_gait_state(t - 0.01, "travelling_wave", 0, before, True, gait_phase=before, direction=1,
-                           period_s=T)
+        ctrl.on_gait_state(t - 0.01, "travelling_wave", cycle - (phase == 0.0), before, True,
+                           gait_phase=before, direction=1, period_s=T)
         ctrl.on_midline(t, markers, True)
-        ctrl.on_gait_state(t, "travelling_wave", 1, phase, True, gait_phase=phase, direction=1, period_s=T)
+        ctrl.on_gait_state(t, "travelling_wave", cycle, phase, True, gait_phase=phase, direction=1,
+                           period_s=T)
         assert ctrl.decide(t) is None  # deferred: no request yet, the snapshot waits
         job = ctrl.take_job()
         assert job is not None and job.t_apply == pytest.approx(t + T)
@@ -186,8 +188,8 @@ def test_a_plan_in_the_worker_process_is_applied_at_t_apply_and_a_late_one_is_dr
     pid = worker.pid
     try:
         d = DeferredLookahead(worker, ctrl, tick_s=0.05)
-        assert d.hand_off(job_at(10.0, 0.0), 0.0) is None
-        assert "still planning" in (d.hand_off(job_at(10.5, 0.5), 0.0) or "") and d.busy_skips == 1
+        assert d.hand_off(job_at(8.0, 0.0), 0.0) is None
+        assert "still planning" in (d.hand_off(job_at(10.0, 0.5), 0.0) or "") and d.busy_skips == 1
         result_line = None
         for _ in range(600):  # the plan (seconds of CPU) in the other process
             result_line = d.collect(now=10.2)
@@ -196,8 +198,8 @@ def test_a_plan_in_the_worker_process_is_applied_at_t_apply_and_a_late_one_is_dr
             time.sleep(0.1)
         assert result_line is None and d.plans == 1 and d.cpu_s > 0
         req = d.ready
-        assert req is not None and req.t == 10.0 and req.t_apply == pytest.approx(14.0)
-        assert d.due(13.9) is None and d.due(14.0) is req and d.ready is None
+        assert req is not None and req.t == 8.0 and req.t_apply == pytest.approx(12.0)
+        assert d.due(11.9) is None and d.due(12.0) is req and d.ready is None
         assert ctrl.decisions[-1] is req and "look-ahead" in req.reason
         # the same decision planned again, collected after its t_apply: dropped, said, counted
         assert d.hand_off(job_at(20.0, 0.0), 0.0) is None

@@ -70,9 +70,11 @@ class DecisionSettings:
     planner: str = "atlas"  # "atlas" (one-post table) or "lookahead" (a predictor simulates candidates)
     lookahead_gaits: tuple[str, ...] = LOOKAHEAD_GAITS  # candidates of the look-ahead
     lookahead_phases: tuple[float, ...] = (0.0, 0.5)  # entry phases (fractions of a cycle) of each
-    lookahead_margin_bl: float = 0.01  # a switch must be predicted this much better than staying
+    lookahead_margin_bl: float = 0.05  # a switch must be predicted this much better than staying
     lookahead_entry: str = "phases"  # "phases": each gait at every lookahead_phases; "nearest": each gait at
     # the one phase whose shape is nearest the body's (the shortest blend)
+    lookahead_hold_cycles: float = 0.0  # a look-ahead switch runs this long (cycles) before the next
+    # look-ahead decision: the span it was judged over (0: decide again at the next decision point)
     lookahead_delay_cycles: float | None = None  # the planning latency (cycles): a look-ahead decided at t
     # is applied at t + this x period, planned from the state predicted then; None = one decision
     # interval (1 / decisions_per_cycle); 0 = applied at the decision instant (the batch upper bound)
@@ -97,7 +99,7 @@ class DecisionSettings:
                                   f"[0, {MAX_DELAY_CYCLES:g}] (0 = no latency) or None (one decision "
                                   f"interval), got {d!r}")
         for name in ("stale_s", "switch_margin_bl", "jam_penalty_bl", "steer_bl_per_rad", "no_progress_bl",
-                     "recovery_cycles", "frontal_deg"):
+                     "recovery_cycles", "frontal_deg", "lookahead_hold_cycles"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
                 raise ControllerError(f"decision settings: {name} must be a finite number >= 0, got {v!r}")
@@ -175,6 +177,7 @@ class Controller:
         # decision state
         self._frames: list[tuple[int, np.ndarray]] = []  # (tick, marker frame) at decision points (lab)
         self._recover_until: int | None = None
+        self._hold_until: int | None = None  # look-ahead: no decision before this decision point
         self._head_ticks = 0  # proprio: decision points in a row with a head contact
         self._fallback: str | None = NO_PERCEPTION
         self._last: GaitRequest | None = None
@@ -454,7 +457,9 @@ class Controller:
         """The snapshot of a look-ahead decision at t: the perceived state, the candidates at the time
         they would be switched in (t + the planning latency), the latency (s)."""
         s = self.settings
-        assert self._gait is not None
+        assert self._gait is not None and self._tick is not None
+        if self._hold_until is not None and self._tick < self._hold_until:
+            return None  # the last switch runs the span it was judged over
         state = self._plan_state(t)
         if state is None:
             return None
@@ -467,7 +472,7 @@ class Controller:
                   for p in self._entry_phases(g, state.shape) if not (g == self._gait and self._direction == 1
                           and abs(math.remainder(p - ph, 1.0)) < 0.02)]
         cands.append(Candidate(self._gait, ph, -self._direction))  # the wave reversed
-        return LookaheadJob(state=state, candidates=cands, delay_s=delay_s)
+        return LookaheadJob(state=state, candidates=cands, delay_s=delay_s, tick=self._tick)
 
     def _choose_from(self, job: LookaheadJob, preds: list[Prediction],
                      horizon_cycles: float) -> GaitRequest | None:
@@ -483,6 +488,9 @@ class Controller:
         c = cands[best]
         assert c is not None
         what = "the wave reversed" if c.gait == state.gait and c.direction != state.direction else c.gait
+        # the hold counts from the switch (t_apply: the latency after the decision point)
+        hold = s.delay_cycles + s.lookahead_hold_cycles
+        self._hold_until = job.tick + round(hold * s.decisions_per_cycle)
         reason = (f"look-ahead: {what} predicts {score[best]:+.3f} BL/cycle over {horizon_cycles:g} "
                   f"cycle(s) (staying {stay:+.3f}, {len(state.posts)} post(s) known)")
         ph = (c.phase % 1.0) * TWO_PI

@@ -91,6 +91,7 @@ class LookaheadJob:
     state: PlanState
     candidates: list[Candidate | None]
     delay_s: float
+    tick: int = 0  # the decision point's index on the generator's clock (the controller's count)
 
     @property
     def t(self) -> float:
