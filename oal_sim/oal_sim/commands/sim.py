@@ -232,8 +232,9 @@ def run(args: argparse.Namespace) -> int:
                                            mocap_noise_m=args.mocap_noise, planner=args.planner)
                 rec = run_cl.record
                 closed = {k: v for k, v in run_cl.summary(robot.body_length_m).items()
-                          if k in ("decisions", "switches", "decision_ms_max", "decision_ms_mean",
-                                   "fallback_steps", "planner", "lookahead_solves")}
+                          if k in ("decisions", "switches", "switches_applied_t", "decision_points_skipped",
+                                   "decision_ms_max", "decision_ms_mean", "fallback_steps", "planner",
+                                   "lookahead_solves")}
                 closed["controller"] = args.controller
             else:
                 rec = simulate_gait(world, drive, args.cycles, args.steps_per_cycle, args.mocap_hz,
