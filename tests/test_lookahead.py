@@ -61,8 +61,10 @@ class _Table:
         self.values = values
         self.asked: list[Candidate | None] = []
 
-    def predict(self, state: PlanState, candidates: list[Candidate | None]) -> list[Prediction]:
+    def predict(self, state: PlanState, candidates: list[Candidate | None], *,
+                delay_s: float = 0.0) -> list[Prediction]:
         self.asked = list(candidates)
+        self.delay_s = delay_s
         return [Prediction(self.values.get(None if c is None else (c.gait, c.direction), 0.0), 0.0, False)
                 for c in candidates]
 
@@ -100,8 +102,10 @@ def test_a_lookahead_switch_runs_the_span_it_was_judged_over():
     arena = load_arena("sparse_posts", ROBOT, seed=1)
     world = World(ROBOT, arena)
     for hold, want in ((1.0, [0.0, 24.0, 48.0]), (0.0, [0.0, 8.0, 16.0, 24.0, 32.0])):
+        # no planning latency: the loop below switches the gait at the decision point itself
         st = DecisionSettings(planner="lookahead", decisions_per_cycle=2, lookahead_hold_cycles=hold,
-                              lookahead_gaits=("travelling_wave",), lookahead_phases=(0.5,))
+                              lookahead_gaits=("travelling_wave",), lookahead_phases=(0.5,),
+                              lookahead_delay_cycles=0.0)
         c = Controller(ROBOT, st, arena, "lab", predictor=_Table({("travelling_wave", 1): 0.3}))
         made, gait, gphase = [], "head_contact_left_ellipse", 0.0
         for k in range(-1, 10):  # decision points every half cycle of a 16 s clock
@@ -127,7 +131,8 @@ def test_lookahead_predicts_what_the_simulator_then_does():
     robot, spc = ROBOT, 20
     arena = load_arena("sparse_posts", robot, seed=1)
     st = DecisionSettings(planner="lookahead", lookahead_gaits=("refined_link2_right", "refined_link1_right"),
-                          lookahead_phases=(0.0, 0.5), lookahead_margin_bl=0.0)
+                          lookahead_phases=(0.0, 0.5), lookahead_margin_bl=0.0,
+                          lookahead_delay_cycles=0.0)  # no planning latency: the batch upper bound
     run = closed_loop_trial(robot, World(robot, arena), "lab", "travelling_wave", 16.0, 1, spc, 0.0,
                             settings=st, lookahead=LookaheadSettings(steps_per_cycle=spc))
     first = run.decisions[0]
