@@ -114,8 +114,8 @@ def test_merging_rows_replaces_those_gaits_only_and_names_their_command():
     new = _rows("arena_probe", (0.0, 0.3, 0.3, 0.3)) + _rows("travelling_wave", (0.0, 0.0, 0.3, 0.3))
     once = merge(text, new, "oal validity --write --gaits arena_probe travelling_wave")
     t = parse_table(once)
-    assert t.command == base.command and t.notes == [
-        (["arena_probe", "travelling_wave"], "oal validity --write --gaits arena_probe travelling_wave")]
+    assert t.command == base.command and t.notes == [*base.notes, (  # the committed notes stay
+        ["arena_probe", "travelling_wave"], "oal validity --write --gaits arena_probe travelling_wave")]
     kept = [x for x in base.detail if "| travelling_wave |" not in x]
     assert [x for x in t.detail if "| travelling_wave |" not in x and "| arena_probe |" not in x] == kept
     tw = [i for i, x in enumerate(t.detail) if "| travelling_wave |" in x]
@@ -123,7 +123,7 @@ def test_merging_rows_replaces_those_gaits_only_and_names_their_command():
     assert t.detail[-4:] == [x for x in t.detail if "| arena_probe |" in x]  # a new gait: at the end
     assert "| travelling_wave | 8 |" in t.mins and t.mins[-1] == "| arena_probe | 4 |"
     twice = parse_table(merge(once, _rows("arena_probe", (0.3,) * 4), "cmd 2"))  # measured again
-    assert twice.notes == [(["travelling_wave"], t.notes[0][1]), (["arena_probe"], "cmd 2")]
+    assert twice.notes == [*base.notes, (["travelling_wave"], t.notes[-1][1]), (["arena_probe"], "cmd 2")]
     assert twice.mins[-1] == "| arena_probe | 2 |"
     with pytest.raises(ValueError, match="another agreement rule"):
         parse_table(text.replace("<= 0.02 BL", "<= 0.03 BL", 1))
@@ -141,11 +141,13 @@ def test_oal_validity_write_gaits_merges_into_a_copy_of_the_config(tmp_path, mon
     monkeypatch.setenv("OAL_CONFIG_DIR", str(cfg))
     table = cfg / "gaits" / "validity.md"
     before = {f: f.read_text() for f in sorted((cfg / "gaits").glob("*"))}
+    notes = validity.parse_table(before[table]).notes
     monkeypatch.setattr(validity, "measure", lambda g, p, e, robot=None: Motion(0.3, 0.0, 0.1, 0.5))
     assert oal_main(["validity", "--write", "--gaits", "arena_sparse", "refined_link1_left"]) == 0
     cmd = "oal validity --write --gaits arena_sparse refined_link1_left"
     t = validity.parse_table(table.read_text())
-    assert t.notes == [(["arena_sparse", "refined_link1_left"], cmd)]
+    earlier = [([g for g in gs if g != "arena_sparse"], c) for gs, c in notes]  # arena_sparse: measured again
+    assert t.notes == [(gs, c) for gs, c in earlier if gs] + [(["arena_sparse", "refined_link1_left"], cmd)]
     assert "| arena_sparse | 2 |" in t.mins and "| refined_link1_left | 2 |" in t.mins
     lib = load_library(cfg / "gaits" / "optimized.yaml")
     assert lib.get("arena_sparse").validity == {"min_period_s": 2.0, "table": "config/gaits/validity.md",
@@ -156,8 +158,7 @@ def test_oal_validity_write_gaits_merges_into_a_copy_of_the_config(tmp_path, mon
         if f != table:
             new = [x for x in f.read_text().splitlines() if "validity:" not in x]
             assert new == [x for x in old.splitlines() if "validity:" not in x]
-            # arena_sparse's line is new, refined_link1_left's replaced
-            assert f.read_text().count("validity:") == old.count("validity:") + (f.name == "optimized.yaml")
+            assert f.read_text().count("validity:") == old.count("validity:")  # replaced, none added
     with pytest.raises(SystemExit, match="names a gait twice"):
         oal_main(["validity", "--write", "--gaits", "arena_sparse", "arena_sparse"])
     with pytest.raises(SystemExit, match="drop --periods"):

@@ -1047,6 +1047,7 @@ gaits:
     side: right
     model: *id001
 - name: arena_dense
+  validity: {min_period_s: null, table: config/gaits/validity.md, command: oal validity --write --gaits arena_sparse arena_dense --jobs 2}
   description: 'Designed over random dense_posts arenas (CMA-ES on the mean displacement per cycle over
     3 design seeds, the simulator in the loop): +0.165 BL per cycle on 50 test seeds [+0.128, +0.206];
     above (paired 95 % interval > 0) 0 of 1 library gaits tested (not: travelling_wave).'
@@ -1204,6 +1205,7 @@ gaits:
       - {generation: 4, best_bl: 0.43783259126396024, mean_feasible_bl: 0.19010696648555556, feasible: 6}
       - {generation: 5, best_bl: 0.43783259126396024, mean_feasible_bl: 0.1984924109483882, feasible: 6}
 - name: arena_sparse
+  validity: {min_period_s: 16.0, table: config/gaits/validity.md, command: oal validity --write --gaits arena_sparse arena_dense --jobs 2}
   description: 'Designed over random sparse_posts arenas (CMA-ES on the mean displacement per cycle over
     16 design seeds, the simulator in the loop): +0.358 BL per cycle on 50 test seeds [+0.298, +0.417];
     above (paired 95 % interval > 0) 30 of 30 library gaits tested.'
