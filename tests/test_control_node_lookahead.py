@@ -74,6 +74,7 @@ def test_installed_node_plans_off_its_thread_and_the_generator_switches_at_t_app
     ctl = _params(tmp_path, "controller", {
         "mode": "lab", "post_map_file": "sparse_posts", "post_map_seed": 1, "planner": "lookahead",
         "lookahead_gaits": ["head_contact_left_ellipse"], "lookahead_phases": [0.0],
+        "lookahead_allow_below_min_period": True,
         "lookahead_delay_cycles": 1.0, "diagnostics_period_s": 0.2, "stale_s": 1.0})
     xy = World(ROBOT, load_arena("sparse_posts", ROBOT, seed=1)).markers()
     xyz = np.column_stack([xy, np.zeros(len(xy))])

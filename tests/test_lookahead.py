@@ -95,6 +95,27 @@ def test_lookahead_switches_to_the_best_prediction_only_beyond_the_margin():
     assert rev is not None and rev.direction == -1
 
 
+def test_lookahead_candidates_are_the_gaits_valid_at_the_running_period():
+    """A gait below its measured min_period_s (issue 22) is no candidate, since the generator would refuse
+    it: at 16 s refined_link1_left (min 16 s) is one, arena_dense (no valid period) is not; at 8 s
+    neither; with lookahead_allow_below_min_period both are."""
+    arena = load_arena("sparse_posts", ROBOT, seed=1)
+    world = World(ROBOT, arena)
+    gaits = ("refined_link1_left", "arena_dense")
+    for period, allow, want in ((16.0, False, {"refined_link1_left"}), (8.0, False, set()),
+                                (8.0, True, set(gaits))):
+        pred = _Table({})
+        st = DecisionSettings(planner="lookahead", lookahead_gaits=gaits, lookahead_phases=(0.5,),
+                              lookahead_delay_cycles=0.0, lookahead_allow_below_min_period=allow)
+        c = Controller(ROBOT, st, arena, "lab", predictor=pred)
+        for t, cycle, phase in ((0.0, 0, 0.9), (1.0, 1, 0.0)):
+            c.on_midline(t, world.markers(), True)
+            c.on_gait_state(t, "travelling_wave", cycle, phase, True, gait_phase=phase, period_s=period)
+        c.decide(1.0)
+        asked = {x.gait for x in pred.asked if x is not None and x.direction == 1}
+        assert asked == want, (period, allow)
+
+
 def test_a_lookahead_switch_runs_the_span_it_was_judged_over():
     """After a switch the next look-ahead decision waits lookahead_hold_cycles (the horizon the switch
     was judged over): a half-cycle receding horizon would otherwise re-enter a gait at the phase the

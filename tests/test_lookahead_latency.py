@@ -165,7 +165,8 @@ def test_a_plan_in_the_worker_process_is_applied_at_t_apply_and_a_late_one_is_dr
 
     arena = load_arena("sparse_posts", ROBOT, seed=1)
     st = replace(DecisionSettings.for_planner("lookahead"), lookahead_gaits=("head_contact_left_ellipse",),
-                 lookahead_phases=(0.0,), lookahead_margin_bl=0.0, lookahead_delay_cycles=1.0)
+                 lookahead_phases=(0.0,), lookahead_margin_bl=0.0, lookahead_delay_cycles=1.0,
+                 lookahead_allow_below_min_period=True)  # a 4 s period: the plumbing, not the gait
     ctrl = Controller(ROBOT, st, arena, "lab", defer_lookahead=True)
     markers = _World(ROBOT, arena).markers()
     T = 4.0

@@ -33,6 +33,7 @@ from oal_description.arena import Arena
 from oal_description.chain import Chain, link_segments
 from oal_description.robot import Robot
 from oal_gait.gaits.library import find_gait
+from oal_gait.gaits.min_period import BelowMinPeriodError, check_period
 from oal_tracking.midline import markers_on_chain
 
 MODES = ("lab", "proprioceptive")
@@ -74,6 +75,8 @@ class DecisionSettings:
     lookahead_margin_bl: float = 0.05  # a switch must be predicted this much better than staying
     lookahead_entry: str = "phases"  # "phases": each gait at every lookahead_phases; "nearest": each gait at
     # the one phase whose shape is nearest the body's (the shortest blend)
+    lookahead_allow_below_min_period: bool = False  # False: candidates only among the gaits whose measured
+    # min_period_s (issue 22) the running period meets, the gaits the generator accepts by default
     lookahead_hold_cycles: float = 0.0  # a look-ahead switch runs this long (cycles) before the next
     # look-ahead decision: the span it was judged over (0: decide again at the next decision point)
     lookahead_delay_cycles: float | None = None  # the planning latency (cycles): a look-ahead decided at t
@@ -183,6 +186,7 @@ class Controller:
         self._fallback: str | None = NO_PERCEPTION
         self._last: GaitRequest | None = None
         self.decisions: list[GaitRequest] = []
+        self._valid: dict[tuple[str, float], bool] = {}  # (gait, period) -> valid (look-ahead candidates)
         self._gait_samples: dict[str, np.ndarray] = {}  # gait -> joint angles on _ENTRY_GRID (look-ahead)
 
     # ------------------------------------------------------------------ inputs
@@ -469,11 +473,25 @@ class Controller:
         ph = (self._gait_phase + self._direction * s.delay_cycles) % 1.0
         ph = 0.0 if ph >= 1.0 else ph
         cands: list[Candidate | None] = [None]
-        cands += [Candidate(g, float(p), 1) for g in s.lookahead_gaits
+        cands += [Candidate(g, float(p), 1) for g in s.lookahead_gaits if self._valid_at(g, state.period_s)
                   for p in self._entry_phases(g, state.shape) if not (g == self._gait and self._direction == 1
                           and abs(math.remainder(p - ph, 1.0)) < 0.02)]
         cands.append(Candidate(self._gait, ph, -self._direction))  # the wave reversed
         return LookaheadJob(state=state, candidates=cands, delay_s=delay_s, tick=self._tick)
+
+    def _valid_at(self, gait: str, period_s: float) -> bool:
+        """Whether the gait's quasi-static motion is measured to hold at this period (its validity,
+        oal_gait.gaits.min_period): a gait the generator would refuse is no candidate."""
+        if self.settings.lookahead_allow_below_min_period:
+            return True
+        key = (gait, float(period_s))
+        if key not in self._valid:
+            try:
+                check_period(find_gait(gait), period_s)
+                self._valid[key] = True
+            except BelowMinPeriodError:
+                self._valid[key] = False
+        return self._valid[key]
 
     def _choose_from(self, job: LookaheadJob, preds: list[Prediction],
                      horizon_cycles: float) -> GaitRequest | None:

@@ -39,7 +39,10 @@ PARAMETERS = ParamTable(
               "none (the batch upper bound: in the node every plan is then late)", low=-1.0,
               high=MAX_DELAY_CYCLES),
         Param("lookahead_gaits", "str[]", [], "the look-ahead's candidate gaits (empty = the benchmark's "
-              "nine open-loop gaits)"),
+              "open-loop gaits)"),
+        Param("lookahead_allow_below_min_period", "bool", False, "let the look-ahead choose gaits below "
+              "their measured min_period_s at the running period (the generator must then allow them too); "
+              "false: only the gaits valid at the period are candidates"),
         Param("lookahead_phases", "float[]", [], "the entry phases (fractions of a cycle) of each candidate "
               "gait (empty = 0 and 0.5)", low=0.0, high=1.0, high_open=True),
         Param("predictor", "str", "quasistatic", "the look-ahead's model: an installed `oal.predictors` "
@@ -111,6 +114,7 @@ def settings_from_parameters(values: Mapping[str, Any], robot: Robot) -> Control
             except (GaitLibraryError, KeyError) as exc:
                 raise ParameterError(f"lookahead_gaits: {exc}") from None
         extra["lookahead_gaits"] = tuple(str(g) for g in v["lookahead_gaits"])
+    extra["lookahead_allow_below_min_period"] = bool(v["lookahead_allow_below_min_period"])
     if v["lookahead_phases"]:
         extra["lookahead_phases"] = tuple(float(p) for p in v["lookahead_phases"])
     try:
