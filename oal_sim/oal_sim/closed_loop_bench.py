@@ -50,7 +50,8 @@ OPEN_LOOP_GAITS = (
 CONTROLLERS = ("lab", "proprioceptive")
 START_PHASES = (0.0, 0.25, 0.5, 0.75)
 TEST_SEED_BASE = 100  # test arena seeds 101, 102, ...
-CONTROLLER_START_GAIT = "head_contact_left_ellipse"  # the controller's open-loop gait, its first gait
+CONTROLLER_START_GAIT = "head_contact_left_ellipse"  # the controllers' first gait with --start fixed
+START_RULES = ("best", "fixed")  # best: the best open-loop gait of the screening at its best phase
 
 
 class BenchError(ValueError):
@@ -75,6 +76,7 @@ class BenchSettings:
     gaits: tuple[str, ...] = ()  # open-loop gaits evaluated (empty: the screening's, see top)
     lab_planner: str = "lookahead"  # the lab controller's planner (oal_control.controller.PLANNERS)
     proprio_planner: str = "atlas"  # the proprioceptive controller's planner
+    start: str = "fixed"  # the controllers' first gait (START_RULES, controller_start)
 
     def __post_init__(self) -> None:
         if not self.arenas or any(a not in ARENAS for a in self.arenas):
@@ -90,6 +92,8 @@ class BenchSettings:
         for name in ("lab_planner", "proprio_planner"):
             if getattr(self, name) not in PLANNERS:
                 raise BenchError(f"{name} must be one of {', '.join(PLANNERS)}, got {getattr(self, name)!r}")
+        if self.start not in START_RULES:
+            raise BenchError(f"start must be one of {', '.join(START_RULES)}, got {self.start!r}")
         if self.on not in ("test", "design"):
             raise BenchError(f"'on' must be 'test' or 'design', got {self.on!r}")
 
@@ -194,15 +198,25 @@ def _d(s: Summary | None) -> dict[str, object] | None:
     return s.to_dict() if s is not None else None
 
 
+def controller_start(table: dict[str, Any], rule: str) -> tuple[str, float]:
+    """The closed loop's first gait and phase in an arena type: "best", the open-loop gait that went
+    furthest on the design seeds at its best phase (as a lab would start it); "fixed",
+    CONTROLLER_START_GAIT at its best design phase."""
+    if rule == "best":
+        g = max(table, key=lambda n: max(table[n]["mean_by_phase_bl"].values()))
+        return g, float(table[g]["best_phase"])
+    return CONTROLLER_START_GAIT, float(table.get(CONTROLLER_START_GAIT, {"best_phase": 0.0})["best_phase"])
+
+
 def evaluate(settings: BenchSettings, screening: dict[str, Any]) -> dict[str, Any]:
     seeds = settings.arena_seeds()
     tasks: list[Task] = []
     for a in settings.arenas:
-        start = screening["table"][a].get(CONTROLLER_START_GAIT, {"best_phase": 0.0})["best_phase"]
+        first, start = controller_start(screening["table"][a], settings.start)
         for g in settings.gaits or _open_set(screening, a, settings.top):
             phase = screening["table"][a][g]["best_phase"]
             tasks += [Task("open", g, a, s, phase, settings.cycles) for s in seeds]
-        tasks += [Task(c, CONTROLLER_START_GAIT, a, s, start, settings.cycles)
+        tasks += [Task(c, first, a, s, start, settings.cycles)
                   for c in settings.controllers for s in seeds]
     t0 = time.perf_counter()
     rows = map_ordered(partial(run_task, settings=settings), tasks, workers=settings.jobs, label="benchmark")

@@ -31,6 +31,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="open-loop gaits run, comma separated (default: the screening's, see --top)")
     p.add_argument("--lab-planner", default="lookahead", choices=("atlas", "lookahead"),
                    help="the lab controller's planner (default lookahead)")
+    p.add_argument("--start", default="fixed", choices=("fixed", "best"),
+                   help="the controllers' first gait: fixed (head_contact_left_ellipse at its best design "
+                        "phase, default) or best (the open-loop gait that went furthest on the design seeds "
+                        "of that arena type, at its best phase)")
     p.add_argument("--proprio-planner", default="atlas", choices=("atlas", "lookahead"),
                    help="the proprioceptive controller's planner (default atlas)")
     p.add_argument("--screening", default=None, help="reuse the screening of an earlier --json output")
@@ -64,7 +68,8 @@ def run(args: argparse.Namespace) -> int:
                            jobs=args.jobs, top=args.top, on=args.on, arenas=tuple(args.arenas.split(",")),
                            controllers=tuple(c for c in args.controllers.split(",") if c),
                            gaits=tuple(g for g in args.gaits.split(",") if g),
-                           lab_planner=args.lab_planner, proprio_planner=args.proprio_planner)
+                           lab_planner=args.lab_planner, proprio_planner=args.proprio_planner,
+                           start=args.start)
     except (ValueError, BenchError) as exc:
         raise SystemExit(f"oal closed-loop-bench: {exc}") from None
     t0 = time.perf_counter()
