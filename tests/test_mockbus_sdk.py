@@ -241,9 +241,22 @@ def test_missing_dropped_corrupted_at_run_time(bus, mock):
     assert counts["dropped"] >= results.count(TIMEOUT)
 
 
+def _settled_trace_length(path) -> int:
+    """The trace's length once no line is still arriving: a broadcast instruction (an earlier test's
+    torque off to 0xFE) gets no status packet, so the SDK does not wait for the mock to log it."""
+    n = -1
+    for _ in range(100):
+        m = len(read_trace(path))
+        if m == n:
+            return m
+        n = m
+        time.sleep(0.05)
+    raise AssertionError(f"the mock's trace {path} kept growing for 5 s")
+
+
 def test_trace_has_one_line_per_instruction(bus, mock):
     port, ph = bus
-    before = len(read_trace(mock.trace))
+    before = _settled_trace_length(mock.trace)
     ph.read2ByteTxRx(port, 3, 36)
     ph.write1ByteTxRx(port, 3, 25, 0)
     time.sleep(0.02)
