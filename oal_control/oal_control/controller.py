@@ -50,6 +50,12 @@ NO_PERCEPTION = "open loop, no perception yet"
 MAX_DELAY_CYCLES = 2.0  # the longest planning latency a look-ahead may state (cycles)
 
 
+def _phase_rad(phase_cycles: float) -> float:
+    """A gait phase in cycles as the request's angle in [0, 2 pi) (rad)."""
+    ph = (phase_cycles % 1.0) * TWO_PI
+    return 0.0 if ph >= TWO_PI else ph
+
+
 class ControllerError(ValueError):
     """Bad controller input (unknown mode, missing post map, bad settings); one line says what."""
 
@@ -285,9 +291,7 @@ class Controller:
         return None
 
     def _request(self, gait: str, phase: float, direction: int, reason: str, t: float) -> GaitRequest | None:
-        ph = (phase % 1.0) * TWO_PI
-        if ph >= TWO_PI:
-            ph = 0.0
+        ph = _phase_rad(phase)
         if gait == self._gait and direction == self._direction and abs(
                 math.remainder(phase - self._gait_phase, 1.0)) < 0.02:
             return None  # already doing it
@@ -512,8 +516,7 @@ class Controller:
         self._hold_until = job.tick + round(hold * s.decisions_per_cycle)
         reason = (f"look-ahead: {what} predicts {score[best]:+.3f} BL/cycle over {horizon_cycles:g} "
                   f"cycle(s) (staying {stay:+.3f}, {len(state.posts)} post(s) known)")
-        ph = (c.phase % 1.0) * TWO_PI
-        return GaitRequest(gait=c.gait, phase=0.0 if ph >= TWO_PI else ph, direction=c.direction,
+        return GaitRequest(gait=c.gait, phase=_phase_rad(c.phase), direction=c.direction,
                            compliance=None, reason=reason, t=t,
                            t_apply=job.t_apply if job.delay_s > 0 else None)
 
