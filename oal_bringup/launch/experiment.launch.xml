@@ -16,6 +16,7 @@
   <arg name="atlas" default="" description="the controller's atlas file ('' = config/control/atlas.json)"/>
   <arg name="planner" default="atlas" description="the controller's planner: atlas | lookahead (quasi-static look-ahead in a worker process, switched in after the stated planning latency)"/>
   <arg name="lookahead_delay_cycles" default="-1.0" description="the look-ahead's planning latency in cycles (-1 = one decision interval, half a cycle)"/>
+  <arg name="plan_log" default="" description="the look-ahead's plan log: every plan's state and predictions as JSON lines ('' = none)"/>
 
   <node pkg="oal_gait" exec="gait_generator" name="gait_generator" on_exit="shutdown" output="screen">
     <param from="$(var params)"/>
@@ -28,6 +29,7 @@
     <param name="atlas_file" value="$(var atlas)"/>
     <param name="planner" value="$(var planner)"/>
     <param name="lookahead_delay_cycles" value="$(var lookahead_delay_cycles)"/>
+    <param name="plan_log_file" value="$(var plan_log)"/>
   </node>
   <node pkg="oal_tracking" exec="trial_recorder" name="trial_recorder" on_exit="shutdown" output="screen" if="$(var record)">
     <param name="output_dir" value="$(var output_dir)"/>

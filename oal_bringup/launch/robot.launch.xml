@@ -24,6 +24,7 @@
   <arg name="atlas" default="" description="the controller's atlas file ('' = config/control/atlas.json)"/>
   <arg name="planner" default="atlas" description="the controller's planner: atlas | lookahead (quasi-static look-ahead in a worker process, switched in after the stated planning latency)"/>
   <arg name="lookahead_delay_cycles" default="-1.0" description="the look-ahead's planning latency in cycles (-1 = one decision interval, half a cycle)"/>
+  <arg name="plan_log" default="" description="the look-ahead's plan log: every plan's state and predictions as JSON lines ('' = none)"/>
   <arg name="arena" default="" description="arena name or file, recorded in the bag's sidecar"/>
 
   <node pkg="oal_driver" exec="ax12_driver" name="ax12_driver" on_exit="shutdown" output="screen">
@@ -44,5 +45,6 @@
     <arg name="atlas" value="$(var atlas)"/>
     <arg name="planner" value="$(var planner)"/>
     <arg name="lookahead_delay_cycles" value="$(var lookahead_delay_cycles)"/>
+    <arg name="plan_log" value="$(var plan_log)"/>
   </include>
 </launch>

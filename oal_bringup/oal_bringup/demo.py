@@ -91,6 +91,11 @@ class DemoConfig:
     atlas: Path | None = None  # the controller's atlas (None: config/control/atlas.json)
     planner: str = "atlas"  # the controller's planner: atlas | lookahead
     lookahead_delay_cycles: float | None = None  # the look-ahead's planning latency (None: one interval)
+    # the batch run beside the ROS one: steps per cycle of its world. Among posts the quasi-static world
+    # converges only near 200 steps per cycle (sparse_posts seed 101: 50 and 100 steps give -0.021 and
+    # +0.220 BL/cycle open loop, 200 to 1600 steps +0.106 to +0.113; docs/controller-node.md); the mock
+    # world steps at the servo stream's 50 Hz (800 per 16 s cycle)
+    batch_steps_per_cycle: int = 400
 
     def check(self) -> None:
         if isinstance(self.cycles, bool) or not isinstance(self.cycles, int) or self.cycles < 1:
@@ -110,6 +115,9 @@ class DemoConfig:
             raise DemoError(f"period_s must be a finite number > 0, got {period}")
         if not (math.isfinite(self.ramp_s) and self.ramp_s >= 0):
             raise DemoError(f"ramp_s must be >= 0, got {self.ramp_s}")
+        spc = self.batch_steps_per_cycle
+        if isinstance(spc, bool) or not isinstance(spc, int) or spc < 8:
+            raise DemoError(f"batch_steps_per_cycle must be an integer >= 8, got {spc!r}")
         if self.controller is not None and self.controller not in CONTROLLER_MODES:
             raise DemoError(f"controller must be one of {CONTROLLER_MODES}, got {self.controller!r}")
         try:
@@ -149,6 +157,9 @@ class DemoResult:
     free_ground: dict[str, Any] = field(default_factory=dict)
     bags: list[Path] = field(default_factory=list)  # every trial's bag, in order (bag_dir: the first)
     batch_closed_loop: dict[str, Any] = field(default_factory=dict)
+    batch_open_loop: dict[str, Any] = field(default_factory=dict)  # no controller: the same schedule in batch
+    start_frame: dict[str, Any] = field(default_factory=dict)  # the ROS trial in the batch's metric
+    plan_logs: dict[str, Path] = field(default_factory=dict)  # look-ahead: node / batch plan logs
 
 
 def _readiness(tty: Path) -> dict[str, launcher.Readiness]:
@@ -186,12 +197,18 @@ def _sim_nodes(cfg: DemoConfig, env: dict[str, str], run_dir: Path, tty: Path, s
         "planner": cfg.planner,
         "lookahead_delay_cycles": repr(-1.0 if cfg.lookahead_delay_cycles is None
                                        else float(cfg.lookahead_delay_cycles)),
+        "plan_log": str(node_plan_log(cfg, run_dir) or ""),
     }
     try:
         sim = PackageIndex.from_env(env).share("oal_bringup") / "launch" / "sim.launch.xml"
         return load_launch(sim, arguments, env)
     except LaunchError as exc:
         raise DemoError(f"sim.launch.xml: {exc}") from None
+
+
+def node_plan_log(cfg: DemoConfig, run_dir: Path) -> Path | None:
+    """Where the controller node writes its look-ahead plans (None: no look-ahead in this run)."""
+    return run_dir / "plans_node.jsonl" if cfg.controller is not None and cfg.planner == "lookahead" else None
 
 
 def run_demo(cfg: DemoConfig, log: Any = print) -> DemoResult:
@@ -234,9 +251,16 @@ def run_demo(cfg: DemoConfig, log: Any = print) -> DemoResult:
         claim.release()
     if cfg.analyze:
         result.report = _analyze(result)
+        result.start_frame = ros_start_frame(result)
         result.free_ground = free_ground_reference(cfg)
         if cfg.controller is not None:
-            result.batch_closed_loop = batch_closed_loop_reference(cfg)
+            batch_log = run_dir / "plans_batch.jsonl" if cfg.planner == "lookahead" else None
+            result.batch_closed_loop = batch_closed_loop_reference(cfg, plan_log=batch_log)
+            node_log = node_plan_log(cfg, run_dir)
+            if node_log is not None and batch_log is not None:
+                result.plan_logs = {"node": node_log, "batch": batch_log}
+        else:
+            result.batch_open_loop = batch_open_loop_reference(cfg)
     result.wall_time_s = time.monotonic() - t_start
     return result
 
@@ -308,10 +332,64 @@ def free_ground_reference(cfg: DemoConfig, arena: str = "free") -> dict[str, Any
     }
 
 
-def batch_closed_loop_reference(cfg: DemoConfig, steps_per_cycle: int = 100) -> dict[str, Any]:
+def ros_start_frame(result: DemoResult) -> dict[str, Any]:
+    """The ROS trial's displacement per cycle in the batch's metric (each cycle along its own start
+    heading, the body frame fitted to the bag's midline): what is compared with the batch run."""
+    from oal_tracking.trials.analysis import AnalysisError, load_trial
+    from oal_tracking.trials.metrics import MetricsError, cycles_from_gait_state
+    from oal_tracking.trials.start_frame import StartFrameError, start_frame_displacement_per_cycle_bl
+
+    robot = load_robot()
+    try:
+        data = load_trial(result.bag_dir, robot)
+        if data.midline is None:
+            return {"error": "the bag has no mocap/midline"}
+        cycles = cycles_from_gait_state(data.gait_state)
+        d = start_frame_displacement_per_cycle_bl(data.midline, cycles, robot)
+    except (AnalysisError, MetricsError, StartFrameError) as exc:
+        return {"error": str(exc)}
+    return {"displacement_per_cycle_bl": d.tolist(), "mean_displacement_per_cycle_bl": float(d.mean())}
+
+
+def plan_comparison(result: DemoResult) -> list[dict[str, Any]]:
+    """The node's and the batch's look-ahead plans at the same decision points (the controller's tick):
+    where their perceived states and predictions differ (oal_control.plan_log.compare_plans)."""
+    from oal_control.plan_log import PlanLogError, compare_plans, read_plan_log
+
+    if not result.plan_logs:
+        return []
+    try:
+        node, batch = (read_plan_log(result.plan_logs[k]) for k in ("node", "batch"))
+    except PlanLogError as exc:
+        return [{"error": str(exc)}]
+    by_tick = {r["tick"]: r for r in batch}
+    return [{"tick": r["tick"], **compare_plans(r, by_tick[r["tick"]])} for r in node if r["tick"] in by_tick]
+
+
+def batch_open_loop_reference(cfg: DemoConfig) -> dict[str, Any]:
+    """The demo's open-loop trial (gait, arena, seed, period, ramp, cycles, start phase 0) in batch: the
+    gait generator's schedule driving the quasi-static world (oal_sim.closed_loop with no controller):
+    the floor of any ROS-against-batch comparison, where no decision is made."""
+    from oal_sim.closed_loop import ClosedLoopConfig, run_closed_loop
+
+    robot = load_robot()
+    if cfg.engine != "quasistatic":
+        return {"error": f"the batch reference runs the quasistatic world, not {cfg.engine}"}
+    world = World(robot, load_arena(cfg.arena, robot, seed=cfg.seed), cfg.ground)
+    run = run_closed_loop(world, None, ClosedLoopConfig(
+        period_s=cfg.period()[0], cycles=cfg.cycles, steps_per_cycle=cfg.batch_steps_per_cycle,
+        start_gait=cfg.gait, ramp=cfg.ramp_s > 0, ramp_s=cfg.ramp_s if cfg.ramp_s > 0 else None))
+    s = run.summary(robot.body_length_m)
+    return {"displacement_per_cycle_bl": s["displacement_per_cycle_bl"],
+            "mean_displacement_per_cycle_bl": s["mean_displacement_per_cycle_bl"],
+            "steps_per_cycle": cfg.batch_steps_per_cycle}
+
+
+def batch_closed_loop_reference(cfg: DemoConfig, plan_log: Path | None = None) -> dict[str, Any]:
     """The same closed loop (controller mode, start gait, arena, seed, period, cycles) run in batch by
-    oal_sim.closed_loop as `oal sim --controller` runs it (100 steps per cycle, start phase 0): what the
-    ROS demo's displacement is compared with."""
+    oal_sim.closed_loop as `oal sim --controller` runs it (``cfg.batch_steps_per_cycle``, start phase 0):
+    what the ROS demo's displacement is compared with. ``plan_log``: its look-ahead plans, the record the
+    node writes."""
     from oal_sim.closed_loop import closed_loop_trial  # the batch closed loop: only with --controller
     from oal_sim.lookahead import LookaheadSettings
 
@@ -322,14 +400,15 @@ def batch_closed_loop_reference(cfg: DemoConfig, steps_per_cycle: int = 100) -> 
     # the node's decision settings and its predictor (the quasi-static world at its own 50 steps per
     # cycle, oal_sim.lookahead.make_predictor), so the batch runs the controller the node runs
     run = closed_loop_trial(robot, world, cfg.controller, cfg.gait, cfg.period()[0], cfg.cycles,
-                            steps_per_cycle, 0.0, atlas=cfg.atlas, settings=cfg.decision_settings(),
-                            lookahead=LookaheadSettings())
+                            cfg.batch_steps_per_cycle, 0.0, atlas=cfg.atlas, settings=cfg.decision_settings(),
+                            lookahead=LookaheadSettings(), plan_log=plan_log)
     s = run.summary(robot.body_length_m)
     return {
         "displacement_per_cycle_bl": s["displacement_per_cycle_bl"],
         "mean_displacement_per_cycle_bl": s["mean_displacement_per_cycle_bl"],
         "decisions": s["decisions"],
-        "steps_per_cycle": steps_per_cycle,
+        "switches_applied_t": s["switches_applied_t"],
+        "steps_per_cycle": cfg.batch_steps_per_cycle,
         "planner": cfg.planner,
         "planning_latency_cycles": (cfg.decision_settings().delay_cycles if cfg.planner == "lookahead"
                                     else 0.0),

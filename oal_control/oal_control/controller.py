@@ -256,6 +256,18 @@ class Controller:
         return req
 
     @property
+    def tick(self) -> int | None:
+        """The current decision interval's index on the generator's clock (cycle x decisions per cycle +
+        the interval within it), None while the generator is not running."""
+        return self._tick
+
+    @property
+    def clock_cycles(self) -> float:
+        """The generator's cycle clock as last fed (cycle + phase, cycles; cycle 0 begins after the
+        ramp-in): where on the clock a decision was made, comparable between node and batch."""
+        return self._cycle + self._phase
+
+    @property
     def period_s(self) -> float | None:
         """The gait period the generator last reported (s), None before its first state."""
         return self._period_s

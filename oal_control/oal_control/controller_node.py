@@ -45,14 +45,16 @@ from oal_control.controller_settings import (
 )
 from oal_control.decision import GaitRequest
 from oal_control.decision_codec import STATUS_NAME, TOPIC, DecisionRecord, encode_decision
+from oal_control.generator_clock import GeneratorClock
 from oal_control.lookahead import empty_post_map
+from oal_control.plan_log import PlanLog, PlanLogError
 from oal_control.plan_worker import DeferredLookahead, PlanWorker, PlanWorkerError
 from oal_description import node_shell
 from oal_description.node_entry import Stop, launch
 from oal_description.params import ParameterError
 from oal_description.robot import RobotConfigError, load_robot
 from oal_gait.gaits.state_codec import STATUS_NAME as GAIT_STATUS
-from oal_gait.gaits.state_codec import GaitState, GaitStateError, decode_gait_state
+from oal_gait.gaits.state_codec import GaitStateError, decode_gait_state
 from oal_gait.gaits.switch_request import SWITCH_SERVICE, SwitchRequest
 from oal_tracking.midline_cloud import MidlineCloudError, unpack_midline
 
@@ -77,6 +79,7 @@ class ControllerNode(node_shell.ShellNode):
                                defer_lookahead=self.lookahead)
         self.worker: PlanWorker | None = None
         self.deferred: DeferredLookahead | None = None  # the plans in the worker, the request held
+        self.plan_log: PlanLog | None = None  # plan_log_file: every plan's state and predictions
         self._switch_wait: float | None = None  # a switch sent at this time: decide after its gait_state
         self._decision_ms = 0.0  # ms, the last decision on the node's thread (the atlas: decide())
         self._yaw = list(self.robot.yaw_joint_names)
@@ -86,10 +89,9 @@ class ControllerNode(node_shell.ShellNode):
         self._t_joints: float | None = None
         self._sent = self._accepted = self._refused = 0
         self._compliance: str | None = None
-        self._gait_state: tuple[float, GaitState] | None = None
+        self.clock = GeneratorClock()  # the last gait_state run on to the node's time
         self._midline: tuple[float, np.ndarray, bool] | None = None
         self._tick: int | None = None
-        self._progress: float | None = None  # cycles + phase of the generator's clock last fed
         self._next_perception = -math.inf
         self._perception_s = 0.0
         self._perceived = 0
@@ -114,7 +116,12 @@ class ControllerNode(node_shell.ShellNode):
                 self.worker = PlanWorker(s.predictor, self.robot, s.post_map or empty_post_map(self.robot))
             except PlanWorkerError as exc:
                 raise ParameterError(f"predictor: {exc}") from None
-            self.deferred = DeferredLookahead(self.worker, self.ctrl, 1.0 / s.rate_hz)
+            try:
+                self.plan_log = PlanLog(s.plan_log_file, "node") if s.plan_log_file else None
+            except PlanLogError as exc:
+                self.worker.close()
+                raise ParameterError(f"plan_log_file: {exc}") from None
+            self.deferred = DeferredLookahead(self.worker, self.ctrl, 1.0 / s.rate_hz, plan_log=self.plan_log)
             plan += (f" (worker pid {self.worker.pid}, latency {s.decision.delay_cycles:g} cycle, horizon "
                      f"{self.worker.horizon_cycles:g} cycle)")
         pm = "none" if s.post_map is None else f"{len(s.post_map.posts)} posts"
@@ -126,6 +133,8 @@ class ControllerNode(node_shell.ShellNode):
         if self.worker is not None:
             self.worker.close()
             self.worker = self.deferred = None
+        if self.plan_log is not None:
+            self.plan_log.close()
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -178,28 +187,10 @@ class ControllerNode(node_shell.ShellNode):
         except GaitStateError as exc:
             self.get_logger().warning(f"gait_state refused: {exc}")
             return
-        self._gait_state = (_seconds(msg.header.stamp), gs)
-        if self._switch_wait is not None and self._gait_state[0] >= self._switch_wait:
+        t = _seconds(msg.header.stamp)
+        self.clock.update(t, gs)
+        if self._switch_wait is not None and t >= self._switch_wait:
             self._switch_wait = None  # the generator's state after the switch: decisions go on
-
-    def _state_at(self, t: float) -> tuple[str, int, float, bool, float, int, float] | None:
-        """The generator's state at t: the last gait_state (10 Hz and on every change) run on by the
-        clock, so the controller's decision points fall where the generator's phase is now:
-        (gait, cycle, phase, running, gait phase, direction, period s)."""
-        if self._gait_state is None:
-            return None
-        t0, gs = self._gait_state
-        dt = max(0.0, t - t0) if gs.running else 0.0
-        x = gs.cycle + gs.phase + dt / gs.period_s
-        if gs.running and self._progress is not None:
-            # the clock runs one way: a later message a little behind the extrapolation of the one
-            # before must not take a decision point back (the controller would decide it again)
-            x = max(x, self._progress)
-        self._progress = x if gs.running else None
-        cycle, phase = math.floor(x), x - math.floor(x)
-        direction = 1 if gs.direction is None else gs.direction
-        gp = (gs.phase if gs.gait_phase is None else gs.gait_phase) + direction * dt / gs.period_s
-        return gs.gait, cycle, phase, gs.running, gp % 1.0, direction, gs.period_s
 
     def _feed_perception(self, now: float) -> None:
         """The newest midline / joint state to the controller, and when the next may go: perception
@@ -239,17 +230,16 @@ class ControllerNode(node_shell.ShellNode):
             if now - self._switch_wait < 1.0:
                 return  # a switch on its way: the next decision sees the generator after it (as the batch)
             self._switch_wait = None
-        state = self._state_at(now)
+        c = self.clock.at(now)
         dpc = self.settings.decision.decisions_per_cycle
-        tick = None if state is None else state[1] * dpc + math.floor(state[2] * dpc + 1e-9)
+        tick = None if c is None else c.cycle * dpc + math.floor(c.phase * dpc + 1e-9)
         at_tick, self._tick = tick != self._tick, tick
         # perception: at every decision point (as the batch loop), else within its time budget
         if at_tick or now >= self._next_perception:
             self._feed_perception(now)
-        if state is not None:
-            gait, cycle, phase, running, gait_phase, direction, period = state
-            self.ctrl.on_gait_state(now, gait, cycle, phase, running, gait_phase=gait_phase,
-                                    direction=direction, period_s=period)
+        if c is not None:
+            self.ctrl.on_gait_state(now, c.gait, c.cycle, c.phase, c.running, gait_phase=c.gait_phase,
+                                    direction=c.direction, period_s=c.period_s)
         if self.deferred is not None and self.deferred.waiting:
             line = self.deferred.skip(now)  # one look-ahead at a time (as the batch loop)
             if line:

@@ -60,6 +60,9 @@ PARAMETERS = ParamTable(
               nonempty=True),
         Param("driver", "str", "ax12_driver", "the AX-12A driver node (its `compliance` parameter)",
               nonempty=True),
+        Param("plan_log_file", "str", "", "look-ahead: write every plan (its state, candidates and "
+              "predictions) as a JSON line to this file, to lay beside the batch closed loop's "
+              "(oal_control.plan_log); empty = none"),
         Param("diagnostics_period_s", "float", 0.5, "diagnostics publishing period (s)", low=0.0,
               low_open=True),
     ),
@@ -81,6 +84,7 @@ class ControllerSettings:
     decision: DecisionSettings
     atlas: Atlas
     predictor: str = "quasistatic"
+    plan_log_file: str = ""  # the look-ahead's plan log (JSON lines), "" = none
 
 
 def settings_from_parameters(values: Mapping[str, Any], robot: Robot) -> ControllerSettings:
@@ -135,4 +139,5 @@ def settings_from_parameters(values: Mapping[str, Any], robot: Robot) -> Control
         decision=decision,
         atlas=atlas,
         predictor=v["predictor"],
+        plan_log_file=v["plan_log_file"],
     )

@@ -21,6 +21,7 @@ from multiprocessing.connection import Connection
 from oal_control.controller import Controller
 from oal_control.decision import GaitRequest
 from oal_control.lookahead import LookaheadError, LookaheadJob, Prediction, load_predictor
+from oal_control.plan_log import PlanLog
 from oal_description.arena import Arena
 from oal_description.robot import Robot
 
@@ -160,9 +161,13 @@ class DeferredLookahead:
     t_apply (more than ``tick_s``, the node's own timer period, late), hold the chosen request until the
     generator's clock reaches t_apply. Each method returns the warning line it has to say, if any."""
 
-    def __init__(self, worker: PlanWorker, ctrl: Controller, tick_s: float) -> None:
+    def __init__(self, worker: PlanWorker, ctrl: Controller, tick_s: float, *,
+                 plan_log: PlanLog | None = None) -> None:
         self.worker, self.ctrl, self.tick_s = worker, ctrl, float(tick_s)
+        self.plan_log = plan_log  # every finished plan's state and predictions (oal_control.plan_log)
         self.job: tuple[int, LookaheadJob] | None = None  # the plan in the worker
+        self._t_sensed: float | None = None  # when the planned state was perceived (the percept's time)
+        self._clock = math.nan  # the generator's cycle clock at the decision (Controller.clock_cycles)
         self.ready: GaitRequest | None = None  # a chosen request waiting for its t_apply
         self.plans = self.late = self.busy_skips = self.errors = 0
         self.cpu_s = self.wall_s = 0.0  # the last plan's, in the worker
@@ -192,6 +197,8 @@ class DeferredLookahead:
                     f"t={job.t:.2f} s skipped")
         try:
             self.job = (self.worker.submit(job), job)
+            self._t_sensed = self.ctrl.percept.t if self.ctrl.percept is not None else None
+            self._clock = self.ctrl.clock_cycles
         except PlanWorkerError as exc:
             self.errors += 1
             return str(exc)
@@ -215,6 +222,9 @@ class DeferredLookahead:
         if result.error or result.job_id != job_id:
             self.errors += 1
             return f"look-ahead plan of t={job.t:.2f} s failed: {result.error or 'an answer to another job'}"
+        if self.plan_log is not None:
+            self.plan_log.write(job, result.predictions, cpu_s=result.cpu_s, wall_s=result.wall_s,
+                                t_sensed=self._t_sensed, clock_cycles=self._clock)
         late = now - job.t_apply
         if late > self.tick_s:
             self.late += 1

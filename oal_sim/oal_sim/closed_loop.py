@@ -25,9 +25,10 @@ import numpy as np
 from oal_control.atlas import Atlas, AtlasError, load_atlas
 from oal_control.controller import Controller, ControllerError, DecisionSettings
 from oal_control.decision import GaitRequest
-from oal_control.lookahead import LookaheadError
+from oal_control.lookahead import LookaheadError, Predictor
 from oal_control.perception.lab import PostMapError, load_post_map
 from oal_control.perception.proprio import ProprioSettings
+from oal_control.plan_log import LoggedPredictor, PlanLog, PlanLogError
 from oal_description.arena import Arena
 from oal_description.robot import Robot
 from oal_driver.mock.load_register import LoadRegisterModel, load_noise
@@ -51,6 +52,7 @@ class ClosedLoopConfig:
     start_gait: str = "head_contact_left_ellipse"
     start_phase: float = 0.0  # fraction of the cycle the ramp leads into
     ramp: bool = True  # False: start in the gait's shape at start_phase at t = 0 (as --post-at), no ramp
+    ramp_s: float | None = None  # the ramp's length (s, rounded up to whole steps); None = half a period
     mocap_noise_m: float = 0.0  # sd of each marker coordinate (lab mode)
     dropouts: tuple[tuple[float, float], ...] = ()  # (t0, t1) s without mocap (lab mode)
     load_noise: bool = True  # the present-load noise, offset and dead band of config (proprio mode)
@@ -66,6 +68,9 @@ class ClosedLoopConfig:
             raise ClosedLoopError(f"closed loop: steps_per_cycle must be >= 8, got {self.steps_per_cycle}")
         if not (math.isfinite(self.period_s) and self.period_s > 0):
             raise ClosedLoopError(f"closed loop: period_s must be > 0, got {self.period_s}")
+        if self.ramp_s is not None and not (math.isfinite(self.ramp_s) and self.ramp_s > 0):
+            raise ClosedLoopError(f"closed loop: ramp_s must be > 0 s or None (half a period), got "
+                                  f"{self.ramp_s}")
         if not 0.0 <= self.start_phase < 1.0:
             raise ClosedLoopError(f"closed loop: start_phase must be in [0, 1), got {self.start_phase}")
         if not (math.isfinite(self.mocap_noise_m) and self.mocap_noise_m >= 0):
@@ -108,12 +113,16 @@ class ClosedLoopRun:
         return out
 
 
-def run_closed_loop(world: World, controller: Controller, cfg: ClosedLoopConfig) -> ClosedLoopRun:
-    """Run a closed-loop trial from the straight pose: ramp of half a period, then ``cfg.cycles`` cycles."""
+def run_closed_loop(world: World, controller: Controller | None, cfg: ClosedLoopConfig) -> ClosedLoopRun:
+    """Run a closed-loop trial from the straight pose: ramp (half a period unless ``cfg.ramp_s``), then
+    ``cfg.cycles`` cycles.
+    ``controller`` None: the start gait open loop on the same schedule, steps and record (the floor of a
+    ROS-against-batch comparison: no decision at all)."""
     robot = world.robot
     period, spc = cfg.period_s, cfg.steps_per_cycle
     dt = period / spc
-    n_ramp = int(math.ceil(0.5 * period / dt - 1e-9))
+    ramp_s = 0.5 * period if cfg.ramp_s is None else cfg.ramp_s
+    n_ramp = int(math.ceil(ramp_s / dt - 1e-9))
     t0 = -n_ramp * dt
     n = (n_ramp if cfg.ramp else 0) + cfg.cycles * spc
     times = (t0 if cfg.ramp else 0.0) + dt * np.arange(n + 1)
@@ -147,7 +156,7 @@ def run_closed_loop(world: World, controller: Controller, cfg: ClosedLoopConfig)
     decision_ms: list[float] = []
     fallback = 0
     counts: dict[str, int] = {}
-    per_cycle = controller.settings.decisions_per_cycle
+    per_cycle = controller.settings.decisions_per_cycle if controller is not None else 1
     tick, clock = None, 0.0
     pending: GaitRequest | None = None  # a decided request waiting for its t_apply
     applied_t: list[float] = []  # when each switch was applied (s)
@@ -172,6 +181,8 @@ def run_closed_loop(world: World, controller: Controller, cfg: ClosedLoopConfig)
             applied_t.append(tb)
             pending = None
             sb = sched.sample(tb)
+        if controller is None:
+            continue
         # what the controller senses at tb (lab: the marker fit is the cost, so a midline every
         # midline_every steps and at each decision point of the clock)
         new_tick = sb.cycle * per_cycle + int(math.floor(sb.phase * per_cycle + 1e-9))
@@ -212,10 +223,10 @@ def run_closed_loop(world: World, controller: Controller, cfg: ClosedLoopConfig)
         solver_counts=counts, command=command, joint_torque=torque, yielding=yielding,
         torque_limit_nm=float(np.max(world.servo.tau_limit_nm)),
     )
-    pred = controller.predictor
+    pred = controller.predictor if controller is not None else None
     solves = int(getattr(pred, "solves", 0)) if pred is not None else 0
-    return ClosedLoopRun(rec, decisions, switches, decision_ms, fallback, controller.settings.planner, solves,
-                         applied_t, skipped)
+    planner = controller.settings.planner if controller is not None else "none"
+    return ClosedLoopRun(rec, decisions, switches, decision_ms, fallback, planner, solves, applied_t, skipped)
 
 
 def closed_loop_trial(robot: Robot, world: World, mode: str, start_gait: str, period_s: float, cycles: int,
@@ -224,10 +235,14 @@ def closed_loop_trial(robot: Robot, world: World, mode: str, start_gait: str, pe
                       mocap_noise_m: float = 0.0, settings: DecisionSettings | None = None,
                       dropouts: tuple[tuple[float, float], ...] = (), seed: int = 0,
                       planner: str | None = None,
-                      lookahead: LookaheadSettings | None = None) -> ClosedLoopRun:
+                      lookahead: LookaheadSettings | None = None,
+                      plan_log: str | Path | None = None) -> ClosedLoopRun:
     """A closed-loop trial in the world's arena; the post map is the arena's posts unless a file is given.
     ``planner`` (default: the settings'): "atlas" or "lookahead" (oal_sim.lookahead, the quasi-static world
     among the post map's posts in lab mode, the sensed posts in proprioceptive mode).
+
+    ``plan_log``: the look-ahead's plans written to this JSON-lines file (oal_control.plan_log), the
+    record the controller node writes, to lay the two side by side.
 
     Bad input (mode, post map, atlas, settings, planner) raises ClosedLoopError with one line."""
     try:
@@ -240,19 +255,27 @@ def closed_loop_trial(robot: Robot, world: World, mode: str, start_gait: str, pe
         st = settings if settings is not None else DecisionSettings.for_planner(planner or "atlas")
         if planner is not None and planner != st.planner:
             st = replace(st, planner=planner)
-        predictor = None
+        predictor: Predictor | None = None
         if st.planner == "lookahead":
             known = pm if pm is not None else replace(world.arena, posts=np.zeros((0, 2)),
                                                       walls=np.zeros((0, 2, 2)))
             predictor = QuasiStaticPredictor(robot, known, lookahead or LookaheadSettings(
                 steps_per_cycle=steps_per_cycle))
+            if plan_log is not None:
+                predictor = LoggedPredictor(predictor, PlanLog(plan_log, "batch"))
         # joint states come once per simulation step here: they are stale only after more than 1.5 steps
         dt = period_s / steps_per_cycle
         proprio = ProprioSettings(stale_s=max(ProprioSettings().stale_s, 1.5 * dt))
         controller = Controller(robot, st, pm, mode, atlas=at, proprio_settings=proprio, predictor=predictor)
+        if isinstance(predictor, LoggedPredictor):
+            predictor.controller = controller  # the records carry the controller's tick and clock
         cfg = ClosedLoopConfig(period_s=period_s, cycles=cycles, steps_per_cycle=steps_per_cycle,
                                start_gait=start_gait, start_phase=start_phase, ramp=ramp,
                                mocap_noise_m=mocap_noise_m, dropouts=dropouts, seed=seed)
-    except (ControllerError, PostMapError, AtlasError, LookaheadError) as exc:
+    except (ControllerError, PostMapError, AtlasError, LookaheadError, PlanLogError) as exc:
         raise ClosedLoopError(str(exc)) from None
-    return run_closed_loop(world, controller, cfg)
+    try:
+        return run_closed_loop(world, controller, cfg)
+    finally:
+        if isinstance(predictor, LoggedPredictor):
+            predictor.log.close()

@@ -49,6 +49,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--lookahead-delay-cycles", type=float, default=None,
                    help="with --planner lookahead: the planning latency in cycles (default: one decision "
                         "interval, half a cycle; 0 = none, the batch upper bound)")
+    p.add_argument("--batch-steps-per-cycle", type=int, default=400,
+                   help="steps per cycle of the batch run laid beside the ROS one (default %(default)s: the "
+                        "quasi-static world among posts converges near 200)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=run)
 
@@ -59,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
     from dataclasses import replace
     from pathlib import Path
 
-    from oal_bringup.demo import DemoConfig, DemoError, run_demo
+    from oal_bringup.demo import DemoConfig, DemoError, plan_comparison, run_demo
     from oal_bringup.supervisor import SupervisorError
 
     cfg = DemoConfig(
@@ -79,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
         atlas=Path(args.atlas) if args.atlas else None,
         planner=args.planner,
         lookahead_delay_cycles=args.lookahead_delay_cycles,
+        batch_steps_per_cycle=args.batch_steps_per_cycle,
     )
     if args.controller and args.ramp is None:  # the batch closed loop's ramp: half the (valid) period
         try:
@@ -113,9 +117,20 @@ def run(args: argparse.Namespace) -> int:
         "contacts": len(bag.get("contacts", [])),
         "p_detrimental": res.report.get("p_detrimental"),
         "free_ground_displacement_per_cycle_bl": res.free_ground.get("mean_displacement_per_cycle_bl"),
+        # the batch's metric (each cycle along its own start heading, the body frame fitted to the midline):
+        # the ROS run is compared with the batch run in this one (docs/controller-node.md)
+        "start_frame_displacement_per_cycle_bl": res.start_frame.get("displacement_per_cycle_bl"),
+        "start_frame_mean_bl_per_cycle": res.start_frame.get("mean_displacement_per_cycle_bl"),
     }
+    ros = res.start_frame.get("mean_displacement_per_cycle_bl")
+    ref = res.batch_closed_loop if args.controller else res.batch_open_loop
+    batch = ref.get("mean_displacement_per_cycle_bl")
+    summary.update({
+        "batch_steps_per_cycle": args.batch_steps_per_cycle,
+        "batch_displacement_per_cycle_bl": ref.get("displacement_per_cycle_bl"),
+        "ros_minus_batch_bl_per_cycle": None if batch is None or ros is None else ros - batch,
+    })
     if args.controller:
-        batch = res.batch_closed_loop.get("mean_displacement_per_cycle_bl")
         summary.update({
             "controller": args.controller,
             "planner": args.planner,
@@ -123,9 +138,12 @@ def run(args: argparse.Namespace) -> int:
             "decisions": len(bag.get("decisions", [])),
             "batch_closed_loop_displacement_per_cycle_bl": batch,
             "batch_closed_loop_decisions": len(res.batch_closed_loop.get("decisions", [])),
-            "ros_minus_batch_bl_per_cycle": (None if batch is None or not bag
-                                             else bag["displacement_per_cycle_bl"] - batch),
+            "batch_switches_applied_t": res.batch_closed_loop.get("switches_applied_t"),
+            "plan_logs": {k: str(v) for k, v in res.plan_logs.items()},
+            "plans_compared": plan_comparison(res),
         })
+    else:
+        summary["batch_open_loop_displacement_per_cycle_bl"] = batch
     if args.json:
         print(json.dumps(summary, indent=2))
         return 0
@@ -144,13 +162,13 @@ def run(args: argparse.Namespace) -> int:
         if bag and args.arena != "free":
             gain = bag["displacement_per_cycle_bl"] - free
             print(f"  the posts {'help' if gain > 0 else 'hinder'}: {gain:+.3f} BL/cycle against free ground")
-    if args.controller and summary.get("ros_minus_batch_bl_per_cycle") is not None:
-        print(f"  closed loop ({args.controller}, {args.planner}): {summary['decisions']} gait switches in "
-              "the ROS stack; the "
-              f"batch closed loop of the same arena, seed and period: "
-              f"{summary['batch_closed_loop_displacement_per_cycle_bl']:+.3f} BL/cycle "
-              f"({summary['batch_closed_loop_decisions']} decisions), ROS - batch "
-              f"{summary['ros_minus_batch_bl_per_cycle']:+.3f} BL/cycle")
+    if summary.get("ros_minus_batch_bl_per_cycle") is not None:
+        what = (f"closed loop ({args.controller}, {args.planner}): {summary['decisions']} gait switches in "
+                f"the ROS stack; the batch closed loop" if args.controller else "the same schedule in batch")
+        n = f" ({summary['batch_closed_loop_decisions']} decisions)" if args.controller else ""
+        print(f"  {what} of the same arena, seed and period ({args.batch_steps_per_cycle} steps per cycle): "
+              f"{batch:+.3f} BL/cycle{n}; ROS {ros:+.3f} in the same metric (each cycle along its start "
+              f"heading), ROS - batch {summary['ros_minus_batch_bl_per_cycle']:+.3f} BL/cycle")
     print(f"  bag:      {res.bag_dir}")
     print(f"  report:   {summary['report']}")
     print(f"  pictures: {Path(summary['report']).parent if summary['report'] else '-'}")
