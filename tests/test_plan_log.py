@@ -14,6 +14,7 @@ import pytest
 from oal_control.controller import DecisionSettings
 from oal_control.lookahead import Candidate, LookaheadJob, PlanState, Prediction
 from oal_control.plan_log import LoggedPredictor, PlanLog, PlanLogError, compare_plans, read_plan_log
+from oal_control.plan_worker import rebase_job
 from oal_description.arena import load_arena
 from oal_description.chain import Chain
 from oal_description.robot import load_robot
@@ -50,7 +51,7 @@ def test_a_logged_plan_reads_back_with_its_state_candidates_and_predictions(tmp_
     got = pred.predict(_state(2.0, 0.125), cands, delay_s=8.0)
     log.close()
     (rec,) = read_plan_log(tmp_path / "sub" / "plans.jsonl")
-    assert rec["source"] == "batch" and rec["t"] == 2.0 and rec["t_apply"] == 10.0 and rec["t_sensed"] == 2.0
+    assert rec["source"] == "batch" and rec["t"] == 2.0 and rec["t_apply"] == 10.0 and rec["t_decided"] == 2.0
     assert rec["candidates"] == [None, ["sparse_ellipse", 0.5, 1]]
     assert rec["forward_bl"] == [p.forward_bl for p in got] and rec["posts"] == [[0.3, 0.1]]
     assert rec["tick"] == -1 and math.isnan(rec["clock_cycles"])  # no controller attached
@@ -71,15 +72,28 @@ def test_compare_plans_says_the_phase_pose_and_prediction_differences(tmp_path: 
     log = PlanLog(tmp_path / "p.jsonl", "x")
     cands: list[Candidate | None] = [None, Candidate("sparse_ellipse", 0.0, 1)]
     a, b = _state(100.0, 0.99), replace(_state(0.0, 0.01), pose=np.array([0.1, -0.197, 0.31]))
-    log.write(LookaheadJob(a, cands, 8.0), _Fixed().predict(a, cands), t_sensed=99.96)
+    log.write(LookaheadJob(a, cands, 8.0), _Fixed().predict(a, cands), t_decided=100.04)
     log.write(LookaheadJob(b, cands, 8.0), _Fixed().predict(b, cands))
     log.close()
     ra, rb = read_plan_log(tmp_path / "p.jsonl")
     d = compare_plans(ra, rb)
     assert d["gait_phase_diff_cycles"] == pytest.approx(-0.02)  # across the wrap
     assert d["pose_diff_mm"] == pytest.approx(3.0) and d["heading_diff_rad"] == pytest.approx(-0.01)
-    assert d["sensed_lag_s"] == (pytest.approx(0.04), 0.0)
+    assert d["sensed_lag_s"] == (pytest.approx(0.04), 0.0)  # decided 40 ms after the perception
     assert d["best"][0] == (["sparse_ellipse", 0.0, 1], pytest.approx(0.1))
+
+
+def test_a_job_is_dated_when_its_perception_was_measured_and_keeps_its_t_apply() -> None:
+    cands: list[Candidate | None] = [None]
+    job = LookaheadJob(_state(100.0, 0.001), cands, 8.0, tick=4)
+    got = rebase_job(job, 99.968, max_lag_s=0.5)  # the midline 32 ms before the node's tick
+    assert got.t == pytest.approx(99.968) and got.t_apply == pytest.approx(job.t_apply)
+    assert got.state.gait_phase == pytest.approx(1.0 - 0.032 / 16.0 + 0.001)  # back across the wrap
+    assert got.delay_s == pytest.approx(8.032) and got.tick == 4 and got.candidates is cands
+    reversed_ = LookaheadJob(replace(_state(100.0, 0.5), direction=-1), cands, 8.0)
+    assert rebase_job(reversed_, 99.84, 0.5).state.gait_phase == pytest.approx(0.51)  # runs backwards
+    for t_sensed in (None, 100.0, 100.1, 99.0):  # none, not before, after, older than the bound: as it is
+        assert rebase_job(job, t_sensed, max_lag_s=0.5) is job
 
 
 def test_the_batch_closed_loop_logs_each_plan_at_the_controllers_tick_and_clock(tmp_path: Path) -> None:

@@ -262,6 +262,12 @@ class Controller:
         return self._tick
 
     @property
+    def sensed_t(self) -> float | None:
+        """When the perception the controller plans from was measured (the last valid midline's or joint
+        state's stamp, s), None before the first."""
+        return self._t_valid
+
+    @property
     def clock_cycles(self) -> float:
         """The generator's cycle clock as last fed (cycle + phase, cycles; cycle 0 begins after the
         ramp-in): where on the clock a decision was made, comparable between node and batch."""

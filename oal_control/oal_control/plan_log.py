@@ -28,12 +28,12 @@ class PlanLogError(ValueError):
 
 
 def plan_record(job: LookaheadJob, predictions: list[Prediction], *, source: str, cpu_s: float = math.nan,
-                wall_s: float = math.nan, t_sensed: float | None = None,
+                wall_s: float = math.nan, t_decided: float | None = None,
                 clock_cycles: float = math.nan) -> dict[str, Any]:
-    """One plan as a JSON-ready dict: the job's state (t, t_apply, gait, phase, pose, shape, posts), its
-    candidates and their predictions. ``t_sensed``: when the perceived state was measured (the node: the
-    midline's stamp; None = at t, as in the batch loop); ``clock_cycles``: the generator's cycle clock at
-    the decision (Controller.clock_cycles), the one time node and batch share."""
+    """One plan as a JSON-ready dict: the job's state (t: when it was perceived, t_apply, gait, phase, pose,
+    shape, posts), its candidates and their predictions. ``t_decided``: when the controller decided (the
+    node: its timer tick, after the midline's stamp; None = at t, as in the batch loop); ``clock_cycles``:
+    the generator's cycle clock at the decision (Controller.clock_cycles), the time node and batch share."""
     st = job.state
 
     def cand(c: Candidate | None) -> list[Any] | None:
@@ -42,7 +42,7 @@ def plan_record(job: LookaheadJob, predictions: list[Prediction], *, source: str
     return {
         "source": source, "tick": job.tick, "clock_cycles": clock_cycles, "t": st.t, "t_apply": job.t_apply,
         "delay_s": job.delay_s,
-        "t_sensed": st.t if t_sensed is None else float(t_sensed), "period_s": st.period_s,
+        "t_decided": st.t if t_decided is None else float(t_decided), "period_s": st.period_s,
         "gait": st.gait, "gait_phase": st.gait_phase, "direction": st.direction,
         "pose": [float(v) for v in st.pose], "shape": [float(v) for v in st.shape],
         "posts": np.asarray(st.posts, dtype=float).reshape(-1, 2).tolist(),
@@ -65,12 +65,12 @@ class PlanLog:
             raise PlanLogError(f"plan log {self.path}: cannot write: {exc}") from None
 
     def write(self, job: LookaheadJob, predictions: list[Prediction], *, cpu_s: float = math.nan,
-              wall_s: float = math.nan, t_sensed: float | None = None,
+              wall_s: float = math.nan, t_decided: float | None = None,
               clock_cycles: float = math.nan) -> None:
         if self._fh is None:
             raise PlanLogError(f"plan log {self.path}: written after close")
-        rec = plan_record(job, predictions, source=self.source, cpu_s=cpu_s, wall_s=wall_s, t_sensed=t_sensed,
-                          clock_cycles=clock_cycles)
+        rec = plan_record(job, predictions, source=self.source, cpu_s=cpu_s, wall_s=wall_s,
+                          t_decided=t_decided, clock_cycles=clock_cycles)
         self._fh.write(json.dumps(rec) + "\n")
         self.written += 1
 
@@ -134,7 +134,7 @@ def compare_plans(a: dict[str, Any], b: dict[str, Any]) -> dict[str, Any]:
     pa, pb = np.asarray(a["pose"]), np.asarray(b["pose"])
     ka, fa = best(a)
     kb, fb = best(b)
-    lag = (a["t"] - a["t_sensed"], b["t"] - b["t_sensed"])
+    lag = (a["t_decided"] - a["t"], b["t_decided"] - b["t"])
     return {
         "gait": (a["gait"], b["gait"]),
         "gait_phase": (a["gait_phase"], b["gait_phase"]),

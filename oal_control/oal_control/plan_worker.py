@@ -15,7 +15,7 @@ import math
 import multiprocessing
 import signal
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from multiprocessing.connection import Connection
 
 from oal_control.controller import Controller
@@ -24,6 +24,21 @@ from oal_control.lookahead import LookaheadError, LookaheadJob, Prediction, load
 from oal_control.plan_log import PlanLog
 from oal_description.arena import Arena
 from oal_description.robot import Robot
+
+
+def rebase_job(job: LookaheadJob, t_sensed: float | None, max_lag_s: float) -> LookaheadJob:
+    """The job's state dated when its perception was measured (``t_sensed``, up to ``max_lag_s`` before the
+    decision; else the job as it is), its t_apply kept: the gait's phase taken back by the lag and the
+    latency made longer by it. The node decides at its timer tick after the midline's stamp, with the
+    generator's clock run on to then; the batch loop sees body and clock at one instant. Dated so, the
+    predictor starts from a shape and a phase of the same instant, as in batch."""
+    st = job.state
+    if t_sensed is None or not 0.0 < st.t - t_sensed <= max_lag_s:
+        return job
+    lag = st.t - t_sensed
+    phase = (st.gait_phase - st.direction * lag / st.period_s) % 1.0
+    state = replace(st, t=float(t_sensed), gait_phase=0.0 if phase >= 1.0 else phase)
+    return replace(job, state=state, delay_s=job.delay_s + lag)
 
 
 class PlanWorkerError(RuntimeError):
@@ -166,7 +181,7 @@ class DeferredLookahead:
         self.worker, self.ctrl, self.tick_s = worker, ctrl, float(tick_s)
         self.plan_log = plan_log  # every finished plan's state and predictions (oal_control.plan_log)
         self.job: tuple[int, LookaheadJob] | None = None  # the plan in the worker
-        self._t_sensed: float | None = None  # when the planned state was perceived (the percept's time)
+        self._t_decided = math.nan  # when the plan in the worker was decided (its state is dated t_sensed)
         self._clock = math.nan  # the generator's cycle clock at the decision (Controller.clock_cycles)
         self.ready: GaitRequest | None = None  # a chosen request waiting for its t_apply
         self.plans = self.late = self.busy_skips = self.errors = 0
@@ -195,10 +210,11 @@ class DeferredLookahead:
             self.busy_skips += 1
             return (f"look-ahead still planning the decision of t={self.job[1].t:.2f} s: decision point "
                     f"t={job.t:.2f} s skipped")
+        t_decided = job.t
+        job = rebase_job(job, self.ctrl.sensed_t, self.ctrl.settings.stale_s)
         try:
             self.job = (self.worker.submit(job), job)
-            self._t_sensed = self.ctrl.percept.t if self.ctrl.percept is not None else None
-            self._clock = self.ctrl.clock_cycles
+            self._t_decided, self._clock = t_decided, self.ctrl.clock_cycles
         except PlanWorkerError as exc:
             self.errors += 1
             return str(exc)
@@ -224,7 +240,7 @@ class DeferredLookahead:
             return f"look-ahead plan of t={job.t:.2f} s failed: {result.error or 'an answer to another job'}"
         if self.plan_log is not None:
             self.plan_log.write(job, result.predictions, cpu_s=result.cpu_s, wall_s=result.wall_s,
-                                t_sensed=self._t_sensed, clock_cycles=self._clock)
+                                t_decided=self._t_decided, clock_cycles=self._clock)
         late = now - job.t_apply
         if late > self.tick_s:
             self.late += 1
