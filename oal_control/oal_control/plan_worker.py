@@ -181,8 +181,10 @@ class DeferredLookahead:
         self.worker, self.ctrl, self.tick_s = worker, ctrl, float(tick_s)
         self.plan_log = plan_log  # every finished plan's state and predictions (oal_control.plan_log)
         self.job: tuple[int, LookaheadJob] | None = None  # the plan in the worker
-        self._t_decided = math.nan  # when the plan in the worker was decided (its state is dated t_sensed)
-        self._clock = math.nan  # the generator's cycle clock at the decision (Controller.clock_cycles)
+        # the job as the worker plans it (its state dated when perceived: rebase_job) and the clock at the
+        # decision (Controller.clock_cycles), for the plan log; self.job keeps the decision's own
+        self._planned: LookaheadJob | None = None
+        self._clock = math.nan
         self.ready: GaitRequest | None = None  # a chosen request waiting for its t_apply
         self.plans = self.late = self.busy_skips = self.errors = 0
         self.cpu_s = self.wall_s = 0.0  # the last plan's, in the worker
@@ -210,11 +212,10 @@ class DeferredLookahead:
             self.busy_skips += 1
             return (f"look-ahead still planning the decision of t={self.job[1].t:.2f} s: decision point "
                     f"t={job.t:.2f} s skipped")
-        t_decided = job.t
-        job = rebase_job(job, self.ctrl.sensed_t, self.ctrl.settings.stale_s)
+        planned = rebase_job(job, self.ctrl.sensed_t, self.ctrl.settings.stale_s)
         try:
-            self.job = (self.worker.submit(job), job)
-            self._t_decided, self._clock = t_decided, self.ctrl.clock_cycles
+            self.job = (self.worker.submit(planned), job)
+            self._planned, self._clock = planned, self.ctrl.clock_cycles
         except PlanWorkerError as exc:
             self.errors += 1
             return str(exc)
@@ -238,9 +239,9 @@ class DeferredLookahead:
         if result.error or result.job_id != job_id:
             self.errors += 1
             return f"look-ahead plan of t={job.t:.2f} s failed: {result.error or 'an answer to another job'}"
-        if self.plan_log is not None:
-            self.plan_log.write(job, result.predictions, cpu_s=result.cpu_s, wall_s=result.wall_s,
-                                t_decided=self._t_decided, clock_cycles=self._clock)
+        if self.plan_log is not None and self._planned is not None:
+            self.plan_log.write(self._planned, result.predictions, cpu_s=result.cpu_s, wall_s=result.wall_s,
+                                t_decided=job.t, clock_cycles=self._clock)
         late = now - job.t_apply
         if late > self.tick_s:
             self.late += 1
