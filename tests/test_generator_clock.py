@@ -90,3 +90,24 @@ def test_the_ramp_in_is_not_run_on_past_its_end_and_jitter_does_not_take_the_clo
                                  gait="travelling_wave"))
     c = clock.at(10.2)  # a message a little behind the extrapolation: the clock holds
     assert c is not None and c.phase == pytest.approx(0.04 / PERIOD)
+
+
+def test_warmed_on_the_first_state_the_first_decision_looks_up_no_gait(monkeypatch) -> None:
+    """The node warms the controller on the generator's first state (the ramp-in): the candidates'
+    validity (about 0.4 s of library and table look-ups) is not paid at the first decision point."""
+    import oal_control.controller as controller_module
+    from oal_sim.world import World
+
+    ctrl = _controller()
+    ctrl.on_gait_state(-1.0, "head_contact_left_ellipse", 0, 0.9, True, gait_phase=0.9, period_s=PERIOD)
+    ctrl.warm(PERIOD)
+
+    def no_lookup(*_args, **_kwargs):
+        raise AssertionError("a validity look-up at the decision point")
+
+    monkeypatch.setattr(controller_module, "check_period", no_lookup)
+    ctrl.on_midline(0.0, World(ROBOT, load_arena("sparse_posts", ROBOT, seed=1)).markers(), True)
+    ctrl.on_gait_state(0.0, "head_contact_left_ellipse", 0, 0.0, True, gait_phase=0.0, period_s=PERIOD)
+    assert ctrl.decide(0.0) is None  # deferred: the snapshot waits for the worker
+    job = ctrl.take_job()
+    assert job is not None and job.tick == 0 and len(job.candidates) > 3

@@ -501,6 +501,13 @@ class Controller:
         cands.append(Candidate(self._gait, ph, -self._direction))  # the wave reversed
         return LookaheadJob(state=state, candidates=cands, delay_s=delay_s, tick=self._tick)
 
+    def warm(self, period_s: float) -> None:
+        """Look up every look-ahead candidate's validity at this period now (about 0.4 s: the gait
+        libraries and the validity table), so the first decision point does not pay it: the node calls
+        this on the generator's first state, during the ramp-in."""
+        for g in self.settings.lookahead_gaits:
+            self._valid_at(g, period_s)
+
     def _valid_at(self, gait: str, period_s: float) -> bool:
         """Whether the gait's quasi-static motion is measured to hold at this period (its validity,
         oal_gait.gaits.min_period): a gait the generator would refuse is no candidate."""

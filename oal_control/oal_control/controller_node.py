@@ -90,6 +90,7 @@ class ControllerNode(node_shell.ShellNode):
         self._sent = self._accepted = self._refused = 0
         self._compliance: str | None = None
         self.clock = GeneratorClock()  # the last gait_state run on to the node's time
+        self._warmed: float | None = None  # the period at which the look-ahead's candidates were looked up
         self._midline: tuple[float, np.ndarray, bool] | None = None
         self._tick: int | None = None
         self._next_perception = -math.inf
@@ -240,6 +241,9 @@ class ControllerNode(node_shell.ShellNode):
         if c is not None:
             self.ctrl.on_gait_state(now, c.gait, c.cycle, c.phase, c.running, gait_phase=c.gait_phase,
                                     direction=c.direction, period_s=c.period_s)
+            if self.lookahead and c.period_s != self._warmed:
+                self.ctrl.warm(c.period_s)  # the candidates' validity before the first decision point
+                self._warmed = c.period_s
         if self.deferred is not None and self.deferred.waiting:
             line = self.deferred.skip(now)  # one look-ahead at a time (as the batch loop)
             if line:
