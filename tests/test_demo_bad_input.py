@@ -30,6 +30,8 @@ def test_demo_refuses_an_unknown_name_in_one_line_and_leaves_no_run_folder(tmp_p
         run_demo(DemoConfig(gait="no_such_gait", out_dir=tmp_path / "out"))
     with pytest.raises(DemoError, match=r"cycles must be an integer >= 1, got 3.5"):
         run_demo(DemoConfig(cycles=3.5, out_dir=tmp_path / "out"))  # type: ignore[arg-type]
+    with pytest.raises(DemoError, match=r"batch_steps_per_cycle must be an integer >= 8, got 3$"):
+        run_demo(DemoConfig(batch_steps_per_cycle=3, out_dir=tmp_path / "out"))
     assert not (tmp_path / "out").exists()
 
 

@@ -34,3 +34,5 @@ def test_oal_demo_defaults_are_the_demo_config() -> None:
         cfg.gait, cfg.arena, cfg.cycles, cfg.period_s, cfg.seed)
     # --ramp unset: the command gives the config's 1 s (half the period with --controller)
     assert args.ramp is None and cfg.ramp_s == 1.0
+    # the batch run beside the ROS one: the same converged step in the command and the config
+    assert args.batch_steps_per_cycle == cfg.batch_steps_per_cycle == 400
