@@ -31,7 +31,7 @@ from oal_control.perception.proprio import ProprioSettings
 from oal_description.arena import Arena
 from oal_description.robot import Robot
 from oal_driver.mock.load_register import LoadRegisterModel, load_noise
-from oal_gait.gaits.library import find_gait
+from oal_gait.gaits.library import GaitCatalog
 from oal_gait.gaits.schedule import GaitSchedule, Motion
 from oal_sim.lookahead import LookaheadSettings, QuasiStaticPredictor, step_schedule
 from oal_sim.world import TrialRecord, World
@@ -118,10 +118,11 @@ def run_closed_loop(world: World, controller: Controller, cfg: ClosedLoopConfig)
     n = (n_ramp if cfg.ramp else 0) + cfg.cycles * spc
     times = (t0 if cfg.ramp else 0.0) + dt * np.arange(n + 1)
     motions: dict[str, Motion] = {}
+    catalog = GaitCatalog()
 
     def motion(name: str) -> Motion:
         if name not in motions:
-            motions[name] = Motion.make(find_gait(name), period)
+            motions[name] = Motion.make(catalog.find_gait(name), period)
         return motions[name]
 
     sched = GaitSchedule(motion(cfg.start_gait), cycles=cfg.cycles, ramp_s=n_ramp * dt,

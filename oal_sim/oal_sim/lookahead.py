@@ -19,7 +19,7 @@ import numpy as np
 from oal_control.lookahead import Candidate, LookaheadError, PlanState, Prediction
 from oal_description.arena import Arena
 from oal_description.robot import Robot
-from oal_gait.gaits.library import find_gait
+from oal_gait.gaits.library import GaitCatalog
 from oal_gait.gaits.schedule import GaitSchedule, Motion, Sample
 from oal_sim.world import StepResult, World, is_jam, start_frame_displacement
 
@@ -47,8 +47,10 @@ class LookaheadSettings:
 class QuasiStaticPredictor:
     """Predicts candidates with the quasi-static world among the known posts (module doc)."""
 
-    def __init__(self, robot: Robot, post_map: Arena, settings: LookaheadSettings | None = None) -> None:
+    def __init__(self, robot: Robot, post_map: Arena, settings: LookaheadSettings | None = None, *,
+                 catalog: GaitCatalog | None = None) -> None:
         self.robot = robot
+        self._catalog = catalog or GaitCatalog()  # the gait libraries, each file read once (until it changes)
         self.settings = settings or LookaheadSettings()
         self.horizon_cycles = self.settings.horizon_cycles
         self._template = replace(post_map, walls=np.zeros((0, 2, 2)))
@@ -59,7 +61,7 @@ class QuasiStaticPredictor:
     def _motion(self, name: str, period_s: float) -> Motion:
         key = (name, float(period_s))
         if key not in self._motions:
-            self._motions[key] = Motion.make(find_gait(name), period_s)
+            self._motions[key] = Motion.make(self._catalog.find_gait(name), period_s)
         return self._motions[key]
 
     def _world(self, posts: np.ndarray) -> World:
@@ -123,9 +125,10 @@ class QuasiStaticPredictor:
             dt = state.period_s / self.settings.steps_per_cycle
             s0 = world.solves
             m = max(1, int(math.ceil(delay_s / dt - 1e-9)))
+            sb: Sample | None = None
             for k in range(m):
                 ta, tb = state.t + k * dt, min(state.t + (k + 1) * dt, t_apply)
-                step_schedule(world, sched, ta, tb, tb - ta)
+                _, sb = step_schedule(world, sched, ta, tb, tb - ta, sb)
             self.solves += world.solves - s0
             world.state.t = t_apply
         st = world.state
@@ -137,8 +140,9 @@ class QuasiStaticPredictor:
         start = world.state.pose.copy()
         pose0 = start
         total, held, last = 0.0, False, start
+        sb: Sample | None = None
         for k in range(n):
-            res, _ = step_schedule(world, sched, t0 + k * dt, t0 + (k + 1) * dt, dt)
+            res, sb = step_schedule(world, sched, t0 + k * dt, t0 + (k + 1) * dt, dt, sb)
             held = held or bool(res.yielding.any())
             if (k + 1) % spc == 0 or k == n - 1:
                 total += float(start_frame_displacement(start, world.state.pose)[0])
@@ -151,11 +155,13 @@ class QuasiStaticPredictor:
                           jammed=jammed)
 
 
-def step_schedule(world: World, sched: GaitSchedule, ta: float, tb: float,
-                  dt: float) -> tuple[StepResult, Sample]:
+def step_schedule(world: World, sched: GaitSchedule, ta: float, tb: float, dt: float,
+                  start: Sample | None = None) -> tuple[StepResult, Sample]:
     """One world step of dt seconds from ta to tb commanded by the schedule (mid-step command, end-step
-    goal), as the batch closed loop and the look-ahead both step; with the schedule's sample at tb."""
-    sa, sm, sb = sched.sample(ta), sched.sample(0.5 * (ta + tb)), sched.sample(tb)
+    goal), as the batch closed loop and the look-ahead both step; with the schedule's sample at tb.
+    ``start``: the previous step's end sample, used when it is at ta (the schedule unchanged since)."""
+    sa = start if start is not None and start.t == ta else sched.sample(ta)
+    sm, sb = sched.sample(0.5 * (ta + tb)), sched.sample(tb)
     return world.step(sm.positions, sm.velocities, dt, r_start=sa.positions, r_end=sb.positions), sb
 
 

@@ -203,9 +203,12 @@ def _layout(p: StepProblem, programs: Programs) -> tuple[object, ...]:
     """What fixes the program's sparsity: numbers of links, elements, joints, contacts; ground, servo kind."""
     law = p.law
     prev = next(iter(programs.values()), None)  # a law seen before is not checked again
-    servo, elastic = (prev.kind if prev is not None and prev.p0.law is law else _servo_kind(law))
+    if prev is not None and prev.p0.law is law:
+        (servo, elastic), split = prev.kind, prev.split
+    else:
+        servo, elastic = _servo_kind(law)
+        split = elastic and law.split
     n_l, n_m = p.offsets.shape
-    split = elastic and law.split
     return (n_l, n_m, p.b_link.shape[2] - 3, p.gap.shape[0], not p.viscous, servo, elastic, p.compliance > 0,
             split)
 

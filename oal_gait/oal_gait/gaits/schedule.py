@@ -40,6 +40,13 @@ def raised_cosine(u: float) -> tuple[float, float]:
     return 0.5 * (1.0 - math.cos(math.pi * u)), 0.5 * math.pi * math.sin(math.pi * u)
 
 
+def raised_cosines(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`raised_cosine` element-wise over an array of u."""
+    inside = (u > 0.0) & (u < 1.0)
+    e = np.where(inside, 0.5 * (1.0 - np.cos(np.pi * u)), np.where(u >= 1.0, 1.0, 0.0))
+    return e, np.where(inside, 0.5 * np.pi * np.sin(np.pi * u), 0.0)
+
+
 def _positive(name: str, value: Any, unit: str) -> float:
     if (
         isinstance(value, bool)
@@ -71,10 +78,10 @@ class Motion:
             amplitude_scale=_positive("amplitude_scale", amplitude_scale, ""),
         )
 
-    def angles(self, phase: float) -> np.ndarray:
+    def angles(self, phase: float | np.ndarray) -> np.ndarray:
         return self.amplitude_scale * self.evaluator.joint_angles(phase)
 
-    def rates(self, phase: float) -> np.ndarray:
+    def rates(self, phase: float | np.ndarray) -> np.ndarray:
         """d angles / d t (rad/s) at a phase."""
         return self.amplitude_scale * self.evaluator.joint_rates(phase) / self.period_s
 
@@ -134,6 +141,20 @@ class _Segment:
         b, db = raised_cosine((t - self.t_from) / self.blend_duration)
         db /= self.blend_duration
         return (1.0 - b) * xp + b * x, (1.0 - b) * xpdot + b * xdot + db * (x - xp), b
+
+    def evaluate_many(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`evaluate` at the times t (T,) in one evaluation of each gait: angles and rates (T, J)."""
+        m = self.motion
+        ph = np.clip((self.phase0 + self.direction * (t - self.t_begin) / m.period_s) % 1.0, 0.0, 1.0 - 1e-15)
+        x, xdot = m.angles(ph), self.direction * m.rates(ph)
+        if self.previous is None:
+            return x, xdot
+        on = ((self.t_from - _EPS <= t) & (t < self.t_from + self.blend_duration))[:, None]
+        xp, xpdot = self.previous.evaluate_many(t)
+        b, db = raised_cosines((t - self.t_from) / self.blend_duration)
+        b, db = b[:, None], db[:, None] / self.blend_duration
+        return (np.where(on, (1.0 - b) * xp + b * x, x),
+                np.where(on, (1.0 - b) * xpdot + b * xdot + db * (x - xp), xdot))
 
 
 @dataclass(frozen=True)
@@ -393,12 +414,9 @@ class GaitSchedule:
     def _worst_rate(self, seg: _Segment, t: float) -> float:
         """Largest |joint rate| of the command (envelope included) over seg's blend from t."""
         times = t + np.linspace(0.0, seg.blend_duration, BLEND_CHECK_SAMPLES)
-        worst = 0.0
-        for tau in times:
-            x, xdot, _ = seg.evaluate(float(tau))
-            e, de = self._envelope(float(tau))
-            worst = max(worst, float(np.max(np.abs(de * x + e * xdot))))
-        return worst
+        x, xdot = seg.evaluate_many(times)
+        env = np.array([self._envelope(float(tau)) for tau in times])  # (T, 2): envelope, its rate
+        return float(np.max(np.abs(env[:, 1:] * x + env[:, :1] * xdot)))
 
     def set_cycles(self, cycles: int, t: float) -> None:
         """Change the target number of cycles (0 = until stopped); a run already past it ends at the next
