@@ -154,15 +154,20 @@ def _perp(v: np.ndarray) -> np.ndarray:
     return out
 
 
-def _rotate(v: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """R(angle) v for v (..., n, 2) and angle (...,) broadcast over n."""
-    c = np.cos(angle)[..., None]
-    s = np.sin(angle)[..., None]
+def _rotate(v: np.ndarray, angle: np.ndarray, cs: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """R(angle) v for v (..., n, 2) and angle (...,) broadcast over n; ``cs``: (cos, sin) of angle when
+    already computed (:func:`_cos_sin`)."""
+    c, s = _cos_sin(angle) if cs is None else cs
     x, y = v[..., 0], v[..., 1]
     out = np.empty(np.broadcast_shapes(v.shape, c.shape + (2,)))
     out[..., 0] = c * x - s * y
     out[..., 1] = s * x + c * y
     return out
+
+
+def _cos_sin(angle: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(cos, sin) of angle (...,) as (..., 1), to broadcast over the points of :func:`_rotate`."""
+    return np.cos(angle)[..., None], np.sin(angle)[..., None]
 
 
 def check_joint_angles(chain: Chain, r: np.ndarray, name: str = "joint angles") -> np.ndarray:
@@ -245,9 +250,10 @@ def _frame_in_head(
 
 def _frame_rates_in_head(
     chain: Chain, kin: _HeadKinematics, spec: FrameSpec, theta_dot: np.ndarray, s: np.ndarray,
-    off: tuple[np.ndarray, np.ndarray] | None = None,
+    off: tuple[np.ndarray, np.ndarray] | None = None, mid_dot: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    mid_dot = _perp(theta_dot[..., None] * kin.mid - s)  # (..., L, 2)
+    if mid_dot is None:
+        mid_dot = _mid_rates(kin, theta_dot, s)
     if spec.link is not None:
         k = spec.link - 1
         o_dot, a_dot = mid_dot[..., k, :], theta_dot[..., k]
@@ -283,8 +289,15 @@ class ElementPoints:
     length: np.ndarray
 
 
-def _to_frame(kin: _HeadKinematics, origin: np.ndarray, angle: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    return _rotate(pts - origin[..., None, :], -angle)
+def _mid_rates(kin: _HeadKinematics, theta_dot: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """(..., L, 2) link midpoint velocities in the head frame (head held still; :func:`_link_rates`)."""
+    return _perp(theta_dot[..., None] * kin.mid - s)
+
+
+def _to_frame(kin: _HeadKinematics, origin: np.ndarray, angle: np.ndarray, pts: np.ndarray,
+              cs: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """Head-frame points in the frame at (origin, angle); ``cs``: (cos, sin) of -angle if computed."""
+    return _rotate(pts - origin[..., None, :], -angle, cs)
 
 
 def frame_pose(
@@ -358,10 +371,11 @@ def _shape_velocity(
     theta_dot, s = _link_rates(chain, kin, rdot)
     off = _offset_of(spec, kin)
     origin, angle = _frame_in_head(chain, kin, spec, off)
-    origin_dot, angle_dot = _frame_rates_in_head(chain, kin, spec, theta_dot, s, off)
-    mid_dot = _perp(theta_dot[..., None] * kin.mid - s)
-    p = _to_frame(kin, origin, angle, kin.mid)
-    v = _rotate(mid_dot - origin_dot[..., None, :], -angle) - angle_dot[..., None, None] * _perp(p)
+    mid_dot = _mid_rates(kin, theta_dot, s)
+    origin_dot, angle_dot = _frame_rates_in_head(chain, kin, spec, theta_dot, s, off, mid_dot)
+    back = _cos_sin(-angle)  # both rotations into the frame
+    p = _to_frame(kin, origin, angle, kin.mid, back)
+    v = _rotate(mid_dot - origin_dot[..., None, :], -angle, back) - angle_dot[..., None, None] * _perp(p)
     poses = LinkPoses(p[..., 0], p[..., 1], kin.theta - angle[..., None])
     return poses, v, theta_dot - angle_dot[..., None]
 

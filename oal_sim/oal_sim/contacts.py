@@ -127,11 +127,12 @@ def find_contacts(a: np.ndarray, b: np.ndarray, half_width: float, posts: np.nda
     """All contact candidates with gap < margin between links a-b (world) and the obstacles."""
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
+    posts_cs = post_contacts(a, b, half_width, np.asarray(posts, dtype=float).reshape(-1, 2), radius, margin)
+    walls = np.asarray(walls, dtype=float).reshape(-1, 2, 2)
+    if walls.shape[0] == 0:
+        return posts_cs
     centroid = 0.5 * (a + b).mean(axis=0)
-    return ContactSet.concat([
-        post_contacts(a, b, half_width, np.asarray(posts, dtype=float).reshape(-1, 2), radius, margin),
-        wall_contacts(a, b, half_width, np.asarray(walls, dtype=float).reshape(-1, 2, 2), margin, centroid),
-    ])
+    return ContactSet.concat([posts_cs, wall_contacts(a, b, half_width, walls, margin, centroid)])
 
 
 def clearance(a: np.ndarray, b: np.ndarray, half_width: float, posts: np.ndarray, radius: float,
