@@ -32,7 +32,7 @@ from oal_control.perception.types import Percept
 from oal_description.arena import Arena
 from oal_description.chain import Chain, link_segments
 from oal_description.robot import Robot
-from oal_gait.gaits.library import find_gait
+from oal_gait.gaits.library import GaitCatalog
 from oal_gait.gaits.min_period import BelowMinPeriodError, check_period
 from oal_tracking.midline import markers_on_chain
 
@@ -194,6 +194,7 @@ class Controller:
         self.decisions: list[GaitRequest] = []
         self._valid: dict[tuple[str, float], bool] = {}  # (gait, period) -> valid (look-ahead candidates)
         self._gait_samples: dict[str, np.ndarray] = {}  # gait -> joint angles on _ENTRY_GRID (look-ahead)
+        self._catalog = GaitCatalog()  # the gait libraries, each file read once (until it changes)
 
     # ------------------------------------------------------------------ inputs
     def on_midline(self, t: float, xy: np.ndarray, valid: bool) -> None:
@@ -442,7 +443,7 @@ class Controller:
         if self.settings.lookahead_entry == "phases":
             return tuple(float(p) for p in self.settings.lookahead_phases)
         if gait not in self._gait_samples:
-            ev = find_gait(gait).evaluator()
+            ev = self._catalog.find_gait(gait).evaluator()
             self._gait_samples[gait] = np.asarray(ev.joint_angles(_ENTRY_GRID))
         d = np.linalg.norm(self._gait_samples[gait] - shape[None, :], axis=1)
         p = float(_ENTRY_GRID[int(np.argmin(d))])
@@ -491,7 +492,7 @@ class Controller:
         key = (gait, float(period_s))
         if key not in self._valid:
             try:
-                check_period(find_gait(gait), period_s)
+                check_period(self._catalog.find_gait(gait), period_s)
                 self._valid[key] = True
             except BelowMinPeriodError:
                 self._valid[key] = False
