@@ -503,9 +503,9 @@ class Controller:
         return LookaheadJob(state=state, candidates=cands, delay_s=delay_s, tick=self._tick)
 
     def warm(self, period_s: float) -> None:
-        """Look up every look-ahead candidate's validity at this period now (about 0.4 s: the gait
-        libraries and the validity table), so the first decision point does not pay it: the node calls
-        this on the generator's first state, during the ramp-in."""
+        """Look up every look-ahead candidate's validity at this period now (the gait libraries and the
+        validity table: 0.07 s idle, seconds on a loaded machine), so the first decision point does not
+        pay it: the node calls this on the generator's first state, during the ramp-in."""
         for g in self.settings.lookahead_gaits:
             self._valid_at(g, period_s)
 
