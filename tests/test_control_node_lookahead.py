@@ -1,5 +1,5 @@
 """The installed controller node with planner lookahead (issue 20): it plans in a worker process, the
-request carries its t_apply (one stated latency after the decision), the generator switches there, and
+request carries its t_apply (the stated latency after the decision), the generator switches there, and
 SIGTERM leaves no worker process behind."""
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ from support.ros import installed_executable, private_node, running, spin_until,
 
 ROBOT = load_robot()
 PERIOD = 6.0
+LATENCY_CYCLES = 2.0
 
 
 def _params(tmp_path, name: str, values: dict) -> str:
@@ -67,15 +68,16 @@ def test_installed_node_plans_off_its_thread_and_the_generator_switches_at_t_app
     gen = _params(tmp_path, "gait_generator", {
         "gait": "travelling_wave", "period_s": PERIOD, "cycles": 0, "ramp_s": 0.3, "start_on_launch": True,
         "rate_hz": 50.0, "allow_below_min_period": True})
-    # a cheap look-ahead: one candidate gait at one phase (+ staying and the wave reversed), a latency of a
-    # whole cycle. The generator plays the wave backwards, so from the straight body at the arena's start
-    # (the midline published here) some candidate is predicted >= 0.15 BL better than staying at every
-    # gait phase (checked offline with the same predictor at 8 phases)
+    # a cheap look-ahead: one candidate gait at one phase (+ staying and the wave reversed), a latency of
+    # LATENCY_CYCLES (two cycles: room for a plan on a loaded 2-core machine, where its wall time is a
+    # few times its CPU time). The generator plays the wave backwards, so from the straight body at the
+    # arena's start (the midline published here) some candidate is predicted >= 0.15 BL better than
+    # staying at every gait phase (checked offline with the same predictor at 8 phases)
     ctl = _params(tmp_path, "controller", {
         "mode": "lab", "post_map_file": "sparse_posts", "post_map_seed": 1, "planner": "lookahead",
         "lookahead_gaits": ["head_contact_left_ellipse"], "lookahead_phases": [0.0],
         "lookahead_allow_below_min_period": True,
-        "lookahead_delay_cycles": 1.0, "diagnostics_period_s": 0.2, "stale_s": 1.0})
+        "lookahead_delay_cycles": LATENCY_CYCLES, "diagnostics_period_s": 0.2, "stale_s": 1.0})
     xy = World(ROBOT, load_arena("sparse_posts", ROBOT, seed=1)).markers()
     xyz = np.column_stack([xy, np.zeros(len(xy))])
     with private_node("lookahead_test") as (node, executor), \
@@ -109,7 +111,7 @@ def test_installed_node_plans_off_its_thread_and_the_generator_switches_at_t_app
             assert records("accepted"), f"no switch accepted; diagnostics: {last_values()}"
             sent_arr, sent = records("sent")[0]
             assert "look-ahead" in sent.reason and sent.t_apply is not None
-            assert sent.t_apply == pytest.approx(sent.t + PERIOD, abs=1e-6)  # the stated latency
+            assert sent.t_apply == pytest.approx(sent.t + LATENCY_CYCLES * PERIOD, abs=1e-6)  # stated latency
             tick = 1 / 20.0  # the node's rate_hz: the request goes at the tick within one of t_apply
             assert sent.t_apply - tick - 1e-3 <= _stamp(sent_arr) < sent.t_apply + 1.0
             # the generator switched there: its first state in the requested gait and direction
@@ -124,7 +126,8 @@ def test_installed_node_plans_off_its_thread_and_the_generator_switches_at_t_app
             spin_until(executor, lambda: False, 0.5)
             values = last_values()
             assert float(values["plan_cpu_s"]) > 0 and int(values["plans"]) >= 1
-            assert float(values["decision_ms"]) > 0 and values["planning_latency_s"] == f"{PERIOD:.3f}"
+            latency = f"{LATENCY_CYCLES * PERIOD:.3f}"
+            assert float(values["decision_ms"]) > 0 and values["planning_latency_s"] == latency
             # SIGTERM: the node stops its worker and exits cleanly
             proc.send_signal(signal.SIGTERM)
             assert proc.wait(timeout=20) == 0
