@@ -17,13 +17,14 @@ from oal_control.decision import DecisionError, GaitRequest
 from oal_control.decision_codec import DecisionRecord, decode_decision, encode_decision
 from oal_control.lookahead import Candidate, LookaheadError, PlanState
 from oal_description.arena import load_arena
+from oal_description.chain import start_frame_displacement
 from oal_description.params import ParameterError
 from oal_description.robot import load_robot
 from oal_gait.gaits.library import find_gait
 from oal_gait.gaits.schedule import GaitSchedule, Motion
 from oal_sim.closed_loop import closed_loop_trial
 from oal_sim.lookahead import LookaheadSettings, QuasiStaticPredictor, step_schedule
-from oal_sim.world import World, start_frame_displacement
+from oal_sim.world import World
 
 ROBOT = load_robot()
 BL = ROBOT.body_length_m

@@ -16,12 +16,12 @@ from oal_control.lookahead import Candidate, LookaheadJob, PlanState, Prediction
 from oal_control.plan_log import LoggedPredictor, PlanLog, PlanLogError, compare_plans, read_plan_log
 from oal_control.plan_worker import rebase_job
 from oal_description.arena import load_arena
-from oal_description.chain import Chain
+from oal_description.chain import Chain, start_frame_displacement
 from oal_description.robot import load_robot
 from oal_gait.gaits.library import find_gait
 from oal_sim.closed_loop import ClosedLoopConfig, closed_loop_trial, run_closed_loop
 from oal_sim.lookahead import LookaheadSettings
-from oal_sim.world import ShapeDrive, World, simulate_gait, start_frame_displacement
+from oal_sim.world import ShapeDrive, World, simulate_gait
 from oal_tracking.midline import markers_on_chain
 from oal_tracking.trials.metrics import Cycle, MidlineSeries
 from oal_tracking.trials.start_frame import StartFrameError, start_frame_displacement_per_cycle_bl

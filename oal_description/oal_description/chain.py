@@ -146,6 +146,14 @@ def parse_frame(frame: str | FrameSpec, n_links: int) -> FrameSpec:
 _J = np.array([[0.0, -1.0], [1.0, 0.0]])  # rotation by +90 degrees
 
 
+def start_frame_displacement(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Pose b (x, y, heading) seen from pose a: forward and lateral (m, along and across a's heading),
+    rotation (rad); the per-cycle displacement metric of the simulator, the benchmark and the trial bags."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    d = b[:2] - a[:2]
+    return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], b[2] - a[2]])
+
+
 def _perp(v: np.ndarray) -> np.ndarray:
     """J v: v rotated by +90 degrees (last axis = 2)."""
     out = np.empty(v.shape)

@@ -18,10 +18,11 @@ import numpy as np
 
 from oal_control.lookahead import Candidate, LookaheadError, PlanState, Prediction
 from oal_description.arena import Arena
+from oal_description.chain import start_frame_displacement
 from oal_description.robot import Robot
 from oal_gait.gaits.library import GaitCatalog
 from oal_gait.gaits.schedule import GaitSchedule, Motion, Sample
-from oal_sim.world import StepResult, World, is_jam, start_frame_displacement
+from oal_sim.world import StepResult, World, is_jam
 
 #: the world's state at t_apply (pose, joint angles, set points, t, xi): where every candidate starts
 _Snapshot = tuple[np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]

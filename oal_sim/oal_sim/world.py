@@ -40,7 +40,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from oal_description.arena import Arena
-from oal_description.chain import Chain, FrameSpec, link_poses, link_shape_jacobian, parse_frame
+from oal_description.chain import (
+    Chain,
+    FrameSpec,
+    link_poses,
+    link_shape_jacobian,
+    parse_frame,
+    start_frame_displacement,
+)
 from oal_description.compliance import (
     PRESET_PREFIX,
     Compliance,
@@ -661,13 +668,6 @@ class ShapeDrive:
         r = ev.joint_angles(t / self.period_s)  # type: ignore[attr-defined]
         dr = ev.joint_rates(t / self.period_s) / self.period_s  # type: ignore[attr-defined]
         return np.asarray(self.amplitude_scale * (de[..., None] * r + e[..., None] * dr))
-
-
-def start_frame_displacement(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Pose b seen from pose a: forward and lateral (m, along and across a's heading), rotation (rad)."""
-    c, s = math.cos(a[2]), math.sin(a[2])
-    d = b[:2] - a[:2]
-    return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], b[2] - a[2]])
 
 
 def is_jam(held: bool, d: np.ndarray, body_length: float) -> bool:

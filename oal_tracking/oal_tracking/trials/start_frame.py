@@ -3,7 +3,7 @@ the body frame along that cycle's own start heading (issue 20's ROS-against-batc
 
 The trial analysis (``metrics.displacement_per_cycle_bl``, the paper's) projects the marker centroid on
 one axis, the mean heading of the whole trial; the batch closed loop and the benchmark
-(``oal_sim.world.start_frame_displacement``) measure the "com-mean" body frame of each cycle's start
+(``oal_description.chain.start_frame_displacement``) measure the "com-mean" body frame of each cycle's start
 along its own heading. On a turning trajectory the two differ by tenths of a BL per cycle, so a ROS run
 is compared with a batch run only in one metric: this one, from the robot's chain fitted to the bag's
 midline at each cycle boundary (oal_tracking.midline.fit_chain, as lab perception fits it).
@@ -11,11 +11,9 @@ midline at each cycle boundary (oal_tracking.midline.fit_chain, as lab perceptio
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-from oal_description.chain import Chain
+from oal_description.chain import Chain, start_frame_displacement
 from oal_description.robot import Robot
 from oal_tracking.midline import MidlineError, fit_chain
 from oal_tracking.trials import metrics as M
@@ -50,5 +48,5 @@ def start_frame_displacement_per_cycle_bl(ml: M.MidlineSeries, cycles: list[M.Cy
     out = []
     for c in cycles:
         a, b = pose_at(ml, c.t_start, chain), pose_at(ml, c.t_end, chain)
-        out.append((math.cos(a[2]) * (b[0] - a[0]) + math.sin(a[2]) * (b[1] - a[1])) / robot.body_length_m)
+        out.append(float(start_frame_displacement(a, b)[0]) / robot.body_length_m)
     return np.array(out)
