@@ -50,9 +50,15 @@ NO_PERCEPTION = "open loop, no perception yet"
 MAX_DELAY_CYCLES = 2.0  # the longest planning latency a look-ahead may state (cycles)
 
 
+def wrap_cycles(phase_cycles: float) -> float:
+    """A phase in cycles wrapped into [0, 1) (a float modulo can round up to 1.0)."""
+    ph = phase_cycles % 1.0
+    return 0.0 if ph >= 1.0 else ph
+
+
 def _phase_rad(phase_cycles: float) -> float:
     """A gait phase in cycles as the request's angle in [0, 2 pi) (rad)."""
-    ph = (phase_cycles % 1.0) * TWO_PI
+    ph = wrap_cycles(phase_cycles) * TWO_PI
     return 0.0 if ph >= TWO_PI else ph
 
 
@@ -493,8 +499,7 @@ class Controller:
             return None
         delay_s = s.delay_cycles * state.period_s
         # the running gait's own phase when the switch is applied (it runs on over the latency)
-        ph = (self._gait_phase + self._direction * s.delay_cycles) % 1.0
-        ph = 0.0 if ph >= 1.0 else ph
+        ph = wrap_cycles(self._gait_phase + self._direction * s.delay_cycles)
         cands: list[Candidate | None] = [None]
         cands += [Candidate(g, float(p), 1) for g in s.lookahead_gaits if self._valid_at(g, state.period_s)
                   for p in self._entry_phases(g, state.shape) if not (g == self._gait and self._direction == 1

@@ -18,7 +18,7 @@ import time
 from dataclasses import dataclass, replace
 from multiprocessing.connection import Connection
 
-from oal_control.controller import Controller
+from oal_control.controller import Controller, wrap_cycles
 from oal_control.decision import GaitRequest
 from oal_control.lookahead import LookaheadError, LookaheadJob, Prediction, load_predictor
 from oal_control.plan_log import PlanLog
@@ -36,8 +36,8 @@ def rebase_job(job: LookaheadJob, t_sensed: float | None, max_lag_s: float) -> L
     if t_sensed is None or not 0.0 < st.t - t_sensed <= max_lag_s:
         return job
     lag = st.t - t_sensed
-    phase = (st.gait_phase - st.direction * lag / st.period_s) % 1.0
-    state = replace(st, t=float(t_sensed), gait_phase=0.0 if phase >= 1.0 else phase)
+    phase = wrap_cycles(st.gait_phase - st.direction * lag / st.period_s)
+    state = replace(st, t=float(t_sensed), gait_phase=phase)
     return replace(job, state=state, delay_s=job.delay_s + lag)
 
 
