@@ -177,3 +177,30 @@ def test_the_node_finds_the_predictor_by_name_and_refuses_an_unknown_one():
     assert isinstance(load_predictor("quasistatic", ROBOT, empty_post_map(ROBOT)), QuasiStaticPredictor)
     with pytest.raises(LookaheadError, match="'mujoco' is not installed; installed: quasistatic"):
         load_predictor("mujoco", ROBOT, empty_post_map(ROBOT))
+
+
+def test_lookahead_goes_home_when_staying_makes_no_progress():
+    """lookahead_home: staying predicted to advance less than no_progress_bl with no candidate beating it by
+    the margin -> back to the trial's first gait (the home gait), if predicted no worse than staying; never
+    when staying advances, when home is worse, or when home is what runs."""
+    arena = load_arena("sparse_posts", ROBOT, seed=1)
+    world = World(ROBOT, arena)
+    home, other = "refined_link2_right", "refined_link1_right"
+
+    def decide(values: dict[tuple[str, int] | None, float], running: str, on: bool = True) -> object:
+        st = DecisionSettings(planner="lookahead", lookahead_gaits=(home, other), lookahead_home=on,
+                              lookahead_delay_cycles=0.0)
+        c = Controller(ROBOT, st, arena, "lab", predictor=_Table(values))
+        c.on_midline(0.0, world.markers(), True)
+        c.on_gait_state(0.0, home, 0, 0.9, True, gait_phase=0.9, period_s=16.0)  # the trial's first gait
+        c.on_midline(1.0, world.markers(), True)
+        c.on_gait_state(1.0, running, 1, 0.0, True, gait_phase=0.0, period_s=16.0)
+        return c.decide(1.0)
+
+    stuck = {None: 0.005, (home, 1): 0.03, (other, 1): 0.04}  # nothing beats staying by 0.05 BL
+    req = decide(stuck, other)
+    assert req is not None and req.gait == home and "staying makes no progress: home gait" in req.reason
+    assert decide(stuck, other, on=False) is None  # off: the margin rules
+    assert decide({**stuck, None: 0.025}, other) is None  # staying advances
+    assert decide({**stuck, (home, 1): 0.0}, other) is None  # home predicted worse than staying
+    assert decide(stuck, home) is None  # home runs already: no re-entry at another phase

@@ -91,6 +91,8 @@ class DecisionSettings:
     # min_period_s (issue 22) the running period meets, the gaits the generator accepts by default
     lookahead_hold_cycles: float = 0.0  # a look-ahead switch runs this long (cycles) before the next
     # look-ahead decision: the span it was judged over (0: decide again at the next decision point)
+    lookahead_home: bool = True  # staying predicted to advance less than no_progress_bl and no candidate
+    # beating it by the margin: back to the home gait (the trial's first) when predicted no worse than staying
     lookahead_delay_cycles: float | None = None  # the planning latency (cycles): a look-ahead decided at t
     # is applied at t + this x period, planned from the state predicted then; None = one decision
     # interval (1 / decisions_per_cycle); 0 = applied at the decision instant (the batch upper bound)
@@ -181,6 +183,7 @@ class Controller:
         self._present: np.ndarray | None = None  # last present yaw angles (proprio)
         # generator state
         self._gait: str | None = None
+        self._home: str | None = None  # the first gait the generator ran (the look-ahead's home gait)
         self._cycle = 0
         self._phase = 0.0
         self._gait_phase = 0.0
@@ -235,6 +238,8 @@ class Controller:
         """The gait generator's state: its cycle clock (cycle, phase 0..1) and, when it reports them, the
         gait's own phase (0..1) and direction (after a switch they differ from the clock)."""
         self._gait, self._cycle, self._phase, self._running = gait, int(cycle), float(phase), bool(running)
+        if self._home is None and running:
+            self._home = gait
         self._gait_phase = float(phase if gait_phase is None else gait_phase)
         self._direction = int(direction)
         if period_s is not None:
@@ -537,8 +542,14 @@ class Controller:
         score = [p.forward_bl - s.jam_penalty_bl * p.jammed for p in preds]
         best = int(np.argmax(score[1:])) + 1
         stay = score[0]
+        home = ""
         if score[best] < stay + s.lookahead_margin_bl:
-            return None
+            stuck = s.lookahead_home and stay < s.no_progress_bl and not (
+                state.gait == self._home and state.direction == 1)
+            best = self._home_candidate(cands, score) if stuck else 0
+            if best == 0:
+                return None
+            home = "; staying makes no progress: home gait"
         c = cands[best]
         assert c is not None
         what = "the wave reversed" if c.gait == state.gait and c.direction != state.direction else c.gait
@@ -546,10 +557,19 @@ class Controller:
         hold = s.delay_cycles + s.lookahead_hold_cycles
         self._hold_until = job.tick + round(hold * s.decisions_per_cycle)
         reason = (f"look-ahead: {what} predicts {score[best]:+.3f} BL/cycle over {horizon_cycles:g} "
-                  f"cycle(s) (staying {stay:+.3f}, {len(state.posts)} post(s) known)")
+                  f"cycle(s) (staying {stay:+.3f}, {len(state.posts)} post(s) known){home}")
         return GaitRequest(gait=c.gait, phase=_phase_rad(c.phase), direction=c.direction,
                            compliance=None, reason=reason, t=t,
                            t_apply=job.t_apply if job.delay_s > 0 else None)
+
+    def _home_candidate(self, cands: list[Candidate | None], score: list[float]) -> int:
+        """The index of the home gait's best-scored forward entry if it scores no worse than staying
+        (index 0), else 0."""
+        idx = [i for i, c in enumerate(cands) if c is not None and c.gait == self._home and c.direction == 1]
+        if not idx:
+            return 0
+        i = max(idx, key=lambda k: score[k])
+        return i if score[i] >= score[0] else 0
 
     def status(self) -> dict[str, str]:
         """Key/values for diagnostics (the node publishes them)."""

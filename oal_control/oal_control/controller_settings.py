@@ -43,6 +43,9 @@ PARAMETERS = ParamTable(
         Param("lookahead_allow_below_min_period", "bool", False, "let the look-ahead choose gaits below "
               "their measured min_period_s at the running period (the generator must then allow them too); "
               "false: only the gaits valid at the period are candidates"),
+        Param("lookahead_home", "bool", True, "when staying is predicted to advance less than 0.02 BL in the "
+              "cycle and no candidate beats it by the margin, go back to the gait the trial started on "
+              "(predicted no worse than staying): a one-cycle plan cannot see a steady gait's gain"),
         Param("lookahead_phases", "float[]", [], "the entry phases (fractions of a cycle) of each candidate "
               "gait (empty = 0 and 0.5)", low=0.0, high=1.0, high_open=True),
         Param("predictor", "str", "quasistatic", "the look-ahead's model: an installed `oal.predictors` "
@@ -119,6 +122,7 @@ def settings_from_parameters(values: Mapping[str, Any], robot: Robot) -> Control
                 raise ParameterError(f"lookahead_gaits: {exc}") from None
         extra["lookahead_gaits"] = tuple(str(g) for g in v["lookahead_gaits"])
     extra["lookahead_allow_below_min_period"] = bool(v["lookahead_allow_below_min_period"])
+    extra["lookahead_home"] = bool(v["lookahead_home"])
     if v["lookahead_phases"]:
         extra["lookahead_phases"] = tuple(float(p) for p in v["lookahead_phases"])
     try:
