@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -204,3 +205,75 @@ def test_lookahead_goes_home_when_staying_makes_no_progress():
     assert decide({**stuck, None: 0.025}, other) is None  # staying advances
     assert decide({**stuck, (home, 1): 0.0}, other) is None  # home predicted worse than staying
     assert decide(stuck, home) is None  # home runs already: no re-entry at another phase
+
+
+def test_a_plan_made_during_a_blend_starts_from_that_blend():
+    """A switch blends out of the old gait over a quarter period or more, and the look-ahead plans right at
+    its switches: rebuilt as the new gait at full amplitude, its commands were off by up to 1.8 rad over
+    the latency (sparse design seed 1). With BlendFrom the predicted state at t_apply is the one the
+    generator's own schedule drives the world to."""
+    from oal_control.lookahead import BlendFrom
+    from oal_sim.lookahead import QuasiStaticPredictor, step_schedule
+
+    period, t_switch, t, delay = 16.0, 5.0, 6.0, 8.0
+    arena = load_arena("sparse_posts", ROBOT, seed=1)
+    a, b = (Motion.make(find_gait(g), period) for g in ("arena_sparse", "refined_link2_left"))
+    world = World(ROBOT, arena)
+    gen = GaitSchedule.running(a, 0.0, phase=0.3, speed_limit_rad_s=world.speed_limit)
+    gen.switch(b, t_switch, phase=0.5, direction=1)
+    now = gen.sample(t)
+    assert 0.0 < now.blend < 1.0  # mid-blend
+    world.set_shape(now.positions)
+    world.state.t = t
+    bf = BlendFrom("arena_sparse", (0.3 + t_switch / period) % 1.0, 1, t_switch)
+    state = PlanState(t=t, period_s=period, pose=world.state.pose.copy(), shape=world.state.r.copy(),
+                      gait="refined_link2_left", gait_phase=float(now.gait_phase), direction=1,
+                      posts=arena.posts, blend_from=bf)
+    pred = QuasiStaticPredictor(ROBOT, replace(arena, walls=np.zeros((0, 2, 2))))
+    pose, shape, _ = pred.predict_stay(state, delay)
+    dt, sb = period / 50, None  # the predictor's 50 steps per cycle
+    for k in range(int(round(delay / dt))):
+        _, sb = step_schedule(world, gen, t + k * dt, t + (k + 1) * dt, dt, sb)
+    np.testing.assert_allclose(pose, world.state.pose, atol=1e-6)  # m: the solver's warm starts differ
+    np.testing.assert_allclose(shape, world.state.r, atol=1e-6)
+    # without it: the new gait commanded at full amplitude at once
+    pose_nb, shape_nb, _ = pred.predict_stay(replace(state, blend_from=None), delay)
+    assert float(np.max(np.abs(shape_nb - world.state.r))) > 1e-3 or float(
+        np.hypot(*(pose_nb[:2] - world.state.pose[:2]))) > 1e-4
+
+
+def test_the_controller_dates_the_generators_last_switch():
+    """Between two running states a new gait (or direction, or a phase off its clock) is a switch: the plan
+    state carries what it switched from, the old gait's phase run on to the switch, for a period."""
+    from oal_control.lookahead import BlendFrom
+
+    arena = load_arena("sparse_posts", ROBOT, seed=1)
+    world = World(ROBOT, arena)
+    pred = _Table({})
+    seen: list[PlanState] = []
+    orig = pred.predict
+
+    def keep(state: PlanState, candidates: list[Candidate | None], *,
+             delay_s: float = 0.0) -> list[Prediction]:
+        seen.append(state)
+        return orig(state, candidates, delay_s=delay_s)
+
+    pred.predict = keep  # type: ignore[method-assign]
+    st = DecisionSettings(planner="lookahead", lookahead_gaits=("travelling_wave",), lookahead_phases=(0.5,),
+                          lookahead_delay_cycles=0.0, decisions_per_cycle=2)
+    c = Controller(ROBOT, st, arena, "lab", predictor=pred)
+    feed = [(0.0, "travelling_wave", 0, 0.9, 0.9), (1.6, "travelling_wave", 1, 0.0, 0.0),
+            (6.4, "refined_link2_left", 1, 0.3, 0.7), (8.0, "refined_link2_left", 1, 0.5, 0.8)]
+    for t, gait, cycle, phase, gphase in feed:
+        c.on_midline(t, world.markers(), True)
+        c.on_gait_state(t, gait, cycle, phase, True, gait_phase=gphase, period_s=16.0)
+        c.decide(t)
+    assert seen[0].blend_from is None  # no switch yet
+    bf = seen[-1].blend_from
+    assert isinstance(bf, BlendFrom) and bf.gait == "travelling_wave" and bf.direction == 1
+    assert bf.t == 6.4 and bf.gait_phase == pytest.approx(0.3)  # 0.0 + 4.8 s / 16 s
+    c.on_gait_state(30.0, "refined_link2_left", 2, 0.875, True, gait_phase=0.175, period_s=16.0)
+    c.on_midline(32.0, world.markers(), True)
+    c.on_gait_state(32.0, "refined_link2_left", 3, 0.0, True, gait_phase=0.3, period_s=16.0)
+    c.decide(32.0)
+    assert seen[-1].blend_from is None  # a period after the switch: the gait runs on its own

@@ -25,7 +25,7 @@ import numpy as np
 
 from oal_control.atlas import Atlas, AtlasError, load_atlas, marker_frame, to_frame
 from oal_control.decision import GaitRequest
-from oal_control.lookahead import Candidate, LookaheadJob, PlanState, Prediction, Predictor
+from oal_control.lookahead import BlendFrom, Candidate, LookaheadJob, PlanState, Prediction, Predictor
 from oal_control.perception.lab import LabPerception
 from oal_control.perception.proprio import ProprioPerception, ProprioSettings
 from oal_control.perception.types import Percept
@@ -48,6 +48,7 @@ LOOKAHEAD_GAITS = (
 TWO_PI = 2.0 * math.pi
 NO_PERCEPTION = "open loop, no perception yet"
 MAX_DELAY_CYCLES = 2.0  # the longest planning latency a look-ahead may state (cycles)
+SWITCH_PHASE_JUMP = 0.02  # cycles: a gait phase this far off its clock between two states is a switch
 
 
 def wrap_cycles(phase_cycles: float) -> float:
@@ -190,6 +191,8 @@ class Controller:
         self._direction = 1
         self._running = False
         self._period_s: float | None = None  # the generator's gait period (GaitState)
+        self._seen: tuple[float, str, float, int] | None = None  # last running state: t, gait, phase, dir
+        self._blend_from: BlendFrom | None = None  # the generator's last switch (what it switched from)
         self._tick: int | None = None  # the last decision point's interval index of the clock
         self._clock_phase: float | None = None
         self._pending = False
@@ -244,6 +247,7 @@ class Controller:
         self._direction = int(direction)
         if period_s is not None:
             self._period_s = float(period_s)
+        self._note_switch(float(t), running)
         tick = self._cycle * self.settings.decisions_per_cycle + int(math.floor(
             self._phase * self.settings.decisions_per_cycle + 1e-9))
         # a new decision interval, or the clock's phase wrapping (the ramp-in reports cycle 0 too)
@@ -254,6 +258,20 @@ class Controller:
         self._clock_phase = self._phase if running else None
         if not running:
             self._tick, self._pending = None, False
+
+    def _note_switch(self, t: float, running: bool) -> None:
+        """Keep the generator's last switch (BlendFrom): a new gait or direction, or its phase jumping
+        against its clock, between two running states; the switch is dated at the first state after it."""
+        if not running or self._gait is None or self._period_s is None:
+            self._seen, self._blend_from = None, None
+            return
+        if self._seen is not None:
+            t0, g0, p0, d0 = self._seen
+            went = wrap_cycles(p0 + d0 * (t - t0) / self._period_s)  # the old gait's phase now
+            if g0 != self._gait or d0 != self._direction or abs(math.remainder(
+                    self._gait_phase - went, 1.0)) > SWITCH_PHASE_JUMP:
+                self._blend_from = BlendFrom(g0, went, d0, t)
+        self._seen = (t, self._gait, self._gait_phase, self._direction)
 
     # ------------------------------------------------------------------ output
     def decide(self, t: float) -> GaitRequest | None:
@@ -449,10 +467,12 @@ class Controller:
                 return None
             pose, shape = np.zeros(3), self._present
             posts = self._sensed_posts(shape, pose)
+        bf = self._blend_from
+        recent = bf if bf is not None and t - bf.t < self._period_s else None
         return PlanState(t=t, period_s=self._period_s, pose=np.asarray(pose, dtype=float),
                          shape=np.asarray(shape, dtype=float), gait=self._gait,
                          gait_phase=self._gait_phase % 1.0, direction=self._direction,
-                         posts=np.asarray(posts, dtype=float).reshape(-1, 2))
+                         posts=np.asarray(posts, dtype=float).reshape(-1, 2), blend_from=recent)
 
     def _sensed_posts(self, shape: np.ndarray, pose: np.ndarray) -> np.ndarray:
         """A post beside each sensed contact (the link's midpoint, the sensed side), world frame of pose."""

@@ -40,6 +40,18 @@ class Candidate:
 
 
 @dataclass(frozen=True)
+class BlendFrom:
+    """The gait the generator ran before its last switch, as the switch found it: a switch blends from
+    this gait (its phase going on) into the new one over a quarter period or more (GaitSchedule.switch),
+    so a plan made during the blend must rebuild it, not the new gait at full amplitude."""
+
+    gait: str
+    gait_phase: float  # its own phase at the switch (0..1)
+    direction: int  # +1 / -1
+    t: float  # s, the generator's clock at the switch
+
+
+@dataclass(frozen=True)
 class PlanState:
     """The perceived body at a decision point and what the gait generator is running."""
 
@@ -51,6 +63,7 @@ class PlanState:
     gait_phase: float  # its own phase (0..1)
     direction: int  # +1 / -1
     posts: np.ndarray  # (k, 2) m, post centres in the world frame of `pose`
+    blend_from: BlendFrom | None = None  # the last switch, when it was less than a period before t
 
 
 @dataclass(frozen=True)

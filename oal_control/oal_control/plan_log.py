@@ -46,6 +46,8 @@ def plan_record(job: LookaheadJob, predictions: list[Prediction], *, source: str
         "gait": st.gait, "gait_phase": st.gait_phase, "direction": st.direction,
         "pose": [float(v) for v in st.pose], "shape": [float(v) for v in st.shape],
         "posts": np.asarray(st.posts, dtype=float).reshape(-1, 2).tolist(),
+        "blend_from": None if st.blend_from is None else [st.blend_from.gait, st.blend_from.gait_phase,
+                                                          st.blend_from.direction, st.blend_from.t],
         "candidates": [cand(c) for c in job.candidates],
         "forward_bl": [p.forward_bl for p in predictions], "turn_rad": [p.turn_rad for p in predictions],
         "jammed": [bool(p.jammed) for p in predictions], "cpu_s": cpu_s, "wall_s": wall_s,

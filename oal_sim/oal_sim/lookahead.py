@@ -104,9 +104,19 @@ class QuasiStaticPredictor:
         return start[0].copy(), start[1].copy(), t_apply
 
     def _running(self, state: PlanState, world: World) -> GaitSchedule:
-        return GaitSchedule.running(self._motion(state.gait, state.period_s), state.t,
-                                    phase=state.gait_phase % 1.0, direction=state.direction,
-                                    speed_limit_rad_s=world.speed_limit)
+        """What the generator runs from state.t: the running gait, or, within a period of its last switch,
+        that switch rebuilt (the previous gait running, switched at its t: the same blend)."""
+        bf, period = state.blend_from, state.period_s
+        if bf is None:
+            return GaitSchedule.running(self._motion(state.gait, period), state.t,
+                                        phase=state.gait_phase % 1.0, direction=state.direction,
+                                        speed_limit_rad_s=world.speed_limit)
+        sched = GaitSchedule.running(self._motion(bf.gait, period), bf.t, phase=bf.gait_phase % 1.0,
+                                     direction=bf.direction, speed_limit_rad_s=world.speed_limit)
+        entry = (state.gait_phase - state.direction * (state.t - bf.t) / period) % 1.0
+        sched.switch(self._motion(state.gait, period), bf.t, phase=0.0 if entry >= 1.0 else entry,
+                     direction=state.direction)
+        return sched
 
     def _prepare(self, state: PlanState, delay_s: float) -> tuple[World, _Snapshot, float]:
         """The world put in the perceived state and stepped on the running schedule over the planning
